@@ -1,0 +1,14 @@
+"""The course's auto-grader: sandboxed hidden checks and in-notebook self-checks.
+
+``from grader import check`` in a notebook; ``grader check`` on the command line.
+"""
+
+
+def check(exercise: str, namespace: dict | None = None):
+    """Run the public checks of one exercise in the notebook (see grader/notebook.py)."""
+    from grader.notebook import check as _check
+
+    return _check(exercise, namespace)
+
+
+__all__ = ["check"]

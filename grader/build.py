@@ -1,0 +1,134 @@
+"""One source for every answer: stubs and solved notebooks from ``solutions/``.
+
+* The stub of an exercise is its reference solution's signature and docstring
+  followed by ``raise NotImplementedError``; the student notebook's exercise
+  cell must be exactly that (``grader stubs --check`` and the test suite fail
+  on drift, ``grader stubs --write`` repairs it).
+* The solved notebook is the student notebook with every exercise cell
+  replaced by the reference function's full source.
+
+An exercise cell is found by its metadata ``{"course": {"exercise": NAME}}``
+or, failing that, by a top-level ``def NAME`` in the cell.
+"""
+
+from __future__ import annotations
+
+import ast
+import copy
+import importlib
+import inspect
+from pathlib import Path
+
+import nbformat
+
+from grader.registry import Suite, suite_for_notebook
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+NOTEBOOKS_DIR = REPO_ROOT / "notebooks"
+
+
+def solution_sources(suite: Suite) -> dict[str, str]:
+    """The source of each exercise's reference function, by name."""
+    module = importlib.import_module(f"solutions.{suite.key}")
+    return {name: inspect.getsource(getattr(module, name)).rstrip() + "\n" for name in suite.exercises}
+
+
+def stub_from_solution(source: str) -> str:
+    """Signature and docstring of ``source``'s function, then ``raise NotImplementedError``."""
+    tree = ast.parse(source)
+    fn = tree.body[0]
+    if not isinstance(fn, ast.FunctionDef) or ast.get_docstring(fn) is None:
+        raise ValueError("an exercise solution must be a function with a docstring")
+    lines = source.split("\n")
+    doc_end = fn.body[0].end_lineno  # the docstring is the first statement
+    head = "\n".join(lines[:doc_end])
+    indent = " " * fn.body[0].col_offset
+    return f"{head}\n{indent}raise NotImplementedError\n"
+
+
+def _suite_of(nb_path: Path) -> Suite:
+    suite = suite_for_notebook(Path(nb_path).stem)
+    if suite is None:
+        raise KeyError(f"{nb_path}: no grader suite for this notebook")
+    return suite
+
+
+def exercise_cells(nb, exercises: tuple[str, ...]) -> dict[str, int]:
+    """Index of the cell holding each exercise (metadata first, then a top-level def)."""
+    cells: dict[str, int] = {}
+    for i, cell in enumerate(nb.cells):
+        if cell.cell_type != "code":
+            continue
+        tagged = cell.metadata.get("course", {}).get("exercise")
+        if tagged in exercises:
+            cells[tagged] = i
+            continue
+        try:
+            tree = ast.parse(cell.source)
+        except SyntaxError:
+            continue
+        for node in tree.body:
+            if isinstance(node, ast.FunctionDef) and node.name in exercises and node.name not in cells:
+                cells[node.name] = i
+    return cells
+
+
+def _replace_exercises(nb_path: Path, make_source) -> nbformat.NotebookNode:
+    nb = nbformat.read(nb_path, as_version=4)
+    suite = _suite_of(nb_path)
+    sources = solution_sources(suite)
+    cells = exercise_cells(nb, suite.exercises)
+    missing = set(suite.exercises) - set(cells)
+    if missing:
+        raise ValueError(f"{nb_path}: no exercise cell for {sorted(missing)}")
+    for name, i in cells.items():
+        nb.cells[i].source = make_source(sources[name]).rstrip("\n")
+        nb.cells[i].metadata.setdefault("course", {})["exercise"] = name
+    return nb
+
+
+def solved_notebook(nb_path: Path) -> nbformat.NotebookNode:
+    return _replace_exercises(nb_path, lambda src: src)
+
+
+def stubbed_notebook(nb_path: Path) -> nbformat.NotebookNode:
+    return _replace_exercises(nb_path, stub_from_solution)
+
+
+def write_solved(nb_paths, out_dir: Path) -> list[Path]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for nb_path in nb_paths:
+        nb = solved_notebook(Path(nb_path))
+        nb.metadata.setdefault("course", {})["solved"] = True
+        target = out_dir / Path(nb_path).name
+        nbformat.write(nb, target)
+        written.append(target)
+    return written
+
+
+def stub_drift(nb_path: Path) -> list[str]:
+    """Exercise cells whose text differs from the stub generated from solutions/."""
+    current = nbformat.read(nb_path, as_version=4)
+    expected = stubbed_notebook(nb_path)
+    suite = _suite_of(nb_path)
+    cells = exercise_cells(current, suite.exercises)
+    return [name for name, i in cells.items() if current.cells[i].source != expected.cells[i].source]
+
+
+def write_stubs(nb_path: Path) -> None:
+    nb = stubbed_notebook(nb_path)
+    nbformat.write(nb, nb_path)
+
+
+def student_notebooks() -> list[Path]:
+    return sorted(p for p in NOTEBOOKS_DIR.glob("[0-9][0-9]_*.ipynb"))
+
+
+def clean_copy(nb) -> nbformat.NotebookNode:
+    """The notebook without outputs or execution counts."""
+    nb = copy.deepcopy(nb)
+    for cell in nb.cells:
+        if cell.cell_type == "code":
+            cell.outputs, cell.execution_count = [], None
+    return nb

@@ -1,0 +1,59 @@
+"""How a check is declared: points, visibility and the student-facing message,
+once, on the check itself.
+
+    @check(exercise="greedy_policy", points=2, visibility="hidden",
+           message="Your greedy policy is not optimal on FrozenLake ...")
+    def test_greedy_policy_is_optimal_on_frozenlake(submission, reference): ...
+
+A check is an ordinary pytest test. ``submission.<exercise>`` is the student's
+function (or the reference solution when the suite is run on its own),
+``reference`` the solutions module (hidden checks only: the student bundle has
+no solutions). The decorator's arguments must be literals: the grader reads
+them from the source without importing the suite (see ``grader/registry.py``).
+
+Failure messages. ``message`` is what a student reads when the check fails.
+For a public check the report adds the assertion's own text; for a hidden
+check it never does (it could reveal expected values), except for a
+:class:`Hint`, which a check raises deliberately with text that is safe to
+show: ``raise Hint("you returned shape (16, 4); expected one value per state")``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal, TypeVar
+
+F = TypeVar("F", bound=Callable)
+
+Visibility = Literal["public", "hidden"]
+DEFAULT_TIMEOUT_S = 5.0
+
+
+@dataclass(frozen=True)
+class CheckSpec:
+    exercise: str
+    points: float
+    visibility: Visibility
+    message: str
+    timeout: float = DEFAULT_TIMEOUT_S  # seconds of wall time for this check in the worker
+
+
+class Hint(AssertionError):
+    """A failure whose text is written for students and shown even for hidden checks."""
+
+
+def check(*, exercise: str, points: float, visibility: Visibility, message: str,
+          timeout: float = DEFAULT_TIMEOUT_S) -> Callable[[F], F]:
+    """Declare a pytest test as a graded check (see the module docstring)."""
+    if visibility not in ("public", "hidden"):
+        raise ValueError(f"visibility must be 'public' or 'hidden', got {visibility!r}")
+    if points <= 0:
+        raise ValueError("a check must be worth a positive number of points")
+    spec = CheckSpec(exercise, float(points), visibility, message, float(timeout))
+
+    def decorate(fn: F) -> F:
+        fn.__check__ = spec
+        return fn
+
+    return decorate

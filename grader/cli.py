@@ -1,0 +1,101 @@
+"""``grader``: grade submissions and build notebooks.
+
+    grader check SUBMISSION...      grade notebooks or .py files (--json, --gradebook FILE)
+    grader solve [NOTEBOOK...]      write solved notebooks (default: all) to build/solved/
+    grader stubs [--write]          check (or rewrite) the student stubs against solutions/
+    grader list                     the suites, their exercises and points
+
+Exit status of ``check``: 0 when every submission was graded -- an unreadable
+or broken submission is graded too, with 0 points and a message --, 2 on a
+usage error. It does not say whether a student passed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from grader import build
+from grader.registry import load_suite, suite_keys
+
+
+def _cmd_check(args) -> int:
+    from grader.report import format_json, format_text, write_gradebook
+    from grader.runner import grade
+
+    reports = []
+    for path in args.paths:
+        report = grade(path, notebook=args.notebook, jobs=args.jobs)
+        reports.append(report)
+        if not args.json:
+            print(format_text(report, verbose=not args.brief), flush=True)
+    if args.json:
+        print(format_json(reports))
+    if args.gradebook:
+        write_gradebook(reports, Path(args.gradebook))
+        print(f"gradebook written to {args.gradebook}", file=sys.stderr)
+    return 0
+
+
+def _cmd_solve(args) -> int:
+    notebooks = [Path(p) for p in args.notebooks] or build.student_notebooks()
+    for path in build.write_solved(notebooks, Path(args.out)):
+        print(path)
+    return 0
+
+
+def _cmd_stubs(args) -> int:
+    status = 0
+    for nb in build.student_notebooks():
+        if args.write:
+            build.write_stubs(nb)
+            print(f"{nb.name}: stubs rewritten from solutions/")
+            continue
+        drift = build.stub_drift(nb)
+        if drift:
+            status = 1
+            print(f"{nb.name}: stubs differ from solutions/ for {', '.join(drift)} "
+                  "(run `grader stubs --write`)")
+        else:
+            print(f"{nb.name}: stubs match solutions/")
+    return status
+
+
+def _cmd_list(args) -> int:
+    for key in suite_keys():
+        suite = load_suite(key)
+        print(f"{suite.notebook}: {suite.total_points:g} points")
+        for ex in suite.exercises:
+            checks = suite.checks_for(ex)
+            public = sum(c.spec.visibility == "public" for c in checks)
+            print(f"  {ex}: {suite.points_for(ex):g} points, {len(checks)} checks ({public} public)")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="grader", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("check", help="grade submissions")
+    p.add_argument("paths", nargs="+", help=".ipynb or .py files")
+    p.add_argument("--notebook", help="which notebook they answer, e.g. 01_mdp (default: from the file)")
+    p.add_argument("--json", action="store_true", help="print one JSON report for all submissions")
+    p.add_argument("--gradebook", metavar="CSV", help="also write a gradebook (one row per submission)")
+    p.add_argument("--brief", action="store_true", help="exercise totals only, no per-check lines")
+    p.add_argument("--jobs", type=int, default=2, help="exercises graded in parallel (default 2)")
+    p.set_defaults(func=_cmd_check)
+    p = sub.add_parser("solve", help="build solved notebooks from solutions/")
+    p.add_argument("notebooks", nargs="*")
+    p.add_argument("--out", default="build/solved")
+    p.set_defaults(func=_cmd_solve)
+    p = sub.add_parser("stubs", help="check the student stubs against solutions/")
+    p.add_argument("--write", action="store_true", help="rewrite the stubs instead of checking them")
+    p.set_defaults(func=_cmd_stubs)
+    p = sub.add_parser("list", help="list suites, exercises and points")
+    p.set_defaults(func=_cmd_list)
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,80 @@
+"""``check("name")``: a student's self-check inside the notebook.
+
+Runs the *public* checks of one exercise on the function defined in the
+notebook, in the notebook's own process (no sandbox: it is the student's own
+kernel, and an infinite loop there can be interrupted as usual), and prints a
+short pass/fail list with the teaching message of each failure. The same
+check definitions, hidden ones included, are what ``grader check`` runs.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import sys
+
+from grader.registry import Suite, load_suite, suite_keys
+
+
+def _suite_of(exercise: str) -> Suite:
+    for key in suite_keys():
+        suite = load_suite(key)
+        if exercise in suite.exercises:
+            return suite
+    raise KeyError(f"no exercise called {exercise!r}; check the spelling")
+
+
+class CheckReport:
+    """What ``check`` returns; shown as text in the notebook."""
+
+    def __init__(self, exercise: str, lines: list[str], passed: int, total: int):
+        self.exercise, self.lines, self.passed, self.total = exercise, lines, passed, total
+
+    @property
+    def ok(self) -> bool:
+        return self.total > 0 and self.passed == self.total
+
+    def __repr__(self) -> str:
+        return "\n".join(self.lines)
+
+
+def check(exercise: str, namespace: dict | None = None) -> CheckReport:
+    """Run the public checks of ``exercise`` on the function of that name in
+    ``namespace`` (default: the notebook's globals)."""
+    import pytest
+
+    from grader.pytest_plugin import GraderPlugin, pytest_args
+
+    suite = _suite_of(exercise)
+    if namespace is None:
+        namespace = vars(sys.modules["__main__"])
+    if exercise not in namespace:
+        return CheckReport(exercise, [f"{exercise}: not defined yet -- run its cell first"], 0, 0)
+    records: list[dict] = []
+    plugin = GraderPlugin(exercise, namespace, records.append, public_only=True)
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        pytest.main(pytest_args(str(suite.path)) + ["-s"], plugins=[plugin])
+    specs = {c.name: c.spec for c in suite.checks_for(exercise)}
+    by_name: dict[str, str] = {}
+    detail: dict[str, str] = {}
+    for rec in records:
+        if by_name.get(rec["check"], "passed") == "passed":
+            by_name[rec["check"]] = rec["status"]
+            detail[rec["check"]] = rec["detail"]
+    if by_name and all(s == "not_implemented" for s in by_name.values()):
+        return CheckReport(exercise, [f"{exercise}: not implemented yet (it raises NotImplementedError)"],
+                           0, len(by_name))
+    lines, passed = [], 0
+    for name, status in by_name.items():
+        title = name.removeprefix("test_").replace("_", " ")
+        if status == "passed":
+            passed += 1
+            lines.append(f"  ok    {title}")
+        else:
+            lines.append(f"  FAIL  {title}: {specs[name].message}")
+            if detail[name]:
+                lines.append("        " + detail[name].replace("\n", "\n        "))
+    head = f"{exercise}: {passed}/{len(by_name)} public checks passed"
+    if passed == len(by_name):
+        head += " -- the hidden checks test more cases (terminal states, other MDPs, edge cases)"
+    return CheckReport(exercise, [head, *lines], passed, len(by_name))

@@ -1,0 +1,172 @@
+"""Grade submissions: extraction, one sandboxed worker per exercise, verdicts.
+
+Every verdict is decided here, in the grader's process, from the catalogue
+(:mod:`grader.registry`) and the validated records of the worker: a check earns
+its points only if every record the worker sent for it says ``passed``. A
+problem with one exercise -- a stub, a syntax error, a crash, a timeout --
+costs that exercise only; a problem with the file costs that submission only.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from grader.extract import Exercise, Status, Submission, SubmissionError, read_submission
+from grader.registry import Suite, load_suite, suite_for_notebook, suite_keys
+from grader.sandbox import run_worker
+
+
+@dataclass
+class CheckResult:
+    name: str
+    points: float  # earned
+    possible: float
+    visibility: str
+    status: str  # passed / failed / error / timeout / not_implemented / not_run
+    feedback: str = ""  # what the student reads; empty when passed
+
+
+@dataclass
+class ExerciseReport:
+    name: str
+    status: str  # graded / missing / not_implemented / syntax_error / load_error / stopped
+    summary: str  # one line for the student
+    checks: list[CheckResult] = field(default_factory=list)
+
+    @property
+    def points(self) -> float:
+        return sum(c.points for c in self.checks)
+
+    @property
+    def possible(self) -> float:
+        return sum(c.possible for c in self.checks)
+
+
+@dataclass
+class SubmissionReport:
+    path: str
+    notebook: str | None
+    error: str = ""  # set when the file could not be graded at all
+    exercises: list[ExerciseReport] = field(default_factory=list)
+
+    @property
+    def points(self) -> float:
+        return sum(e.points for e in self.exercises)
+
+    @property
+    def possible(self) -> float:
+        return sum(e.possible for e in self.exercises)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["points"], d["possible"] = self.points, self.possible
+        for e, ed in zip(self.exercises, d["exercises"]):
+            ed["points"], ed["possible"] = e.points, e.possible
+        return d
+
+
+
+
+def identify_suite(path: Path, notebook: str | None) -> Suite | None:
+    """Which notebook a submission answers: its metadata, else its file name
+    (``01_mdp.ipynb``, ``01_mdp-alice.ipynb``, ``alice_01_mdp.py``)."""
+    if notebook and suite_for_notebook(notebook):
+        return suite_for_notebook(notebook)
+    for key in suite_keys():
+        if key[2:] in path.stem:
+            return load_suite(key)
+    return None
+
+
+def grade(path: str | Path, notebook: str | None = None, jobs: int = 2) -> SubmissionReport:
+    """Grade one file; never raises for a bad submission."""
+    path = Path(path)
+    try:
+        meta_notebook = _peek_notebook(path) if notebook is None else notebook
+        suite = identify_suite(path, meta_notebook)
+        if suite is None:
+            known = ", ".join(k[2:] for k in suite_keys())
+            return SubmissionReport(str(path), None, f"{path}: cannot tell which notebook this answers "
+                                    f"(name the file after one of: {known}, or pass --notebook)")
+        sub = read_submission(path, suite.exercises)
+    except SubmissionError as err:
+        return SubmissionReport(str(path), notebook, str(err))
+    report = SubmissionReport(str(path), suite.notebook)
+    with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+        report.exercises = list(pool.map(lambda name: grade_exercise(suite, sub, sub.exercises[name]),
+                                         suite.exercises))
+    return report
+
+
+def grade_many(paths, notebook: str | None = None, jobs: int = 2) -> list[SubmissionReport]:
+    return [grade(p, notebook, jobs) for p in paths]
+
+
+def _peek_notebook(path: Path) -> str | None:
+    if path.suffix != ".ipynb" or not path.is_file():
+        return None
+    try:
+        return read_submission(path, ()).notebook
+    except SubmissionError:
+        return None
+
+
+def _all_failed(suite: Suite, name: str, status: str, feedback: str) -> list[CheckResult]:
+    return [CheckResult(c.name, 0.0, c.spec.points, c.spec.visibility, status, feedback)
+            for c in suite.checks_for(name)]
+
+
+def grade_exercise(suite: Suite, sub: Submission, ex: Exercise) -> ExerciseReport:
+    name = ex.name
+    if ex.status is Status.MISSING:
+        msg = f"no function `{name}` found in the submission"
+        return ExerciseReport(name, "missing", msg, _all_failed(suite, name, "not_run", msg))
+    if ex.status is Status.NOT_IMPLEMENTED:
+        msg = "not implemented (the function still raises NotImplementedError)"
+        return ExerciseReport(name, "not_implemented", msg, _all_failed(suite, name, "not_implemented", msg))
+    if ex.status is Status.SYNTAX_ERROR:
+        msg = f"{ex.error} in {ex.where}; fix it and run the cell before submitting"
+        return ExerciseReport(name, "syntax_error", msg, _all_failed(suite, name, "not_run", msg))
+
+    checks = suite.checks_for(name)
+    outcome = run_worker(suite.path, name, ex.source, sub.imports, {c.name for c in checks},
+                         timeout_s=sum(c.spec.timeout for c in checks), memory_mb=suite.memory_limit_mb)
+    if not outcome.loaded:
+        why = outcome.load_error or outcome.stopped or "the worker stopped before running any check"
+        msg = f"your cell ({ex.where}) could not be run on its own: {why}"
+        return ExerciseReport(name, "load_error", msg, _all_failed(suite, name, "not_run", msg))
+
+    by_check: dict[str, list[dict]] = {}
+    for rec in outcome.records:
+        by_check.setdefault(rec["check"], []).append(rec)
+    stopped = outcome.stopped
+    if not stopped and any(r["status"] == "timeout" for r in outcome.records):
+        stopped = "not run, because an earlier check of this exercise timed out"
+    results = [_verdict(c, by_check.get(c.name, []), stopped) for c in checks]
+    passed = sum(r.status == "passed" for r in results)
+    summary = f"{passed}/{len(results)} checks passed"
+    if outcome.stopped:
+        summary += f"; {outcome.stopped}"
+    return ExerciseReport(name, "stopped" if outcome.stopped else "graded", summary, results)
+
+
+def _verdict(check, records: list[dict], stopped: str) -> CheckResult:
+    spec = check.spec
+    if not records:
+        why = stopped or "the check did not run"
+        return CheckResult(check.name, 0.0, spec.points, spec.visibility, "not_run",
+                           f"{spec.message} [not completed: {why}]")
+    bad = [r for r in records if r["status"] != "passed"]
+    if not bad:
+        return CheckResult(check.name, spec.points, spec.points, spec.visibility, "passed")
+    worst = bad[0]
+    if worst["status"] == "not_implemented":
+        return CheckResult(check.name, 0.0, spec.points, spec.visibility, "not_implemented",
+                           "not implemented (raises NotImplementedError)")
+    feedback = spec.message
+    show_detail = worst["detail"] and (spec.visibility == "public" or worst["hint"])
+    if show_detail:
+        feedback += f" [{worst['detail']}]"
+    return CheckResult(check.name, 0.0, spec.points, spec.visibility, worst["status"], feedback)

@@ -1,0 +1,66 @@
+"""Checks for ``policy_evaluation(mdp, policy, tol) -> V``."""
+
+import numpy as np
+
+from course.mdp import uniform_policy
+from grader.checks import Hint, check
+from grader.suites.nb01_mdp.mdps import (exact_policy_value, frozen_lake, random_policy, seeded_random_mdps,
+                                         two_state_mdp)
+
+
+def _shape_hint(V, mdp):
+    V = np.asarray(V)
+    if V.shape != (mdp.n_states,):
+        raise Hint(f"returned shape {V.shape}; expected one value per state, shape ({mdp.n_states},)")
+    return V
+
+
+@check(exercise="policy_evaluation", points=2, visibility="public",
+       message="On a two-state MDP where state 0 pays 1 forever (gamma = 0.5), V(0) must be "
+               "1 / (1 - gamma) = 2 and the terminal state must be worth 0.")
+def test_hand_computed_two_state(submission):
+    mdp = two_state_mdp(gamma=0.5)
+    V = _shape_hint(submission.policy_evaluation(mdp, np.array([[1.0, 0.0], [0.5, 0.5]]), 1e-10), mdp)
+    np.testing.assert_allclose(V, [2.0, 0.0], atol=1e-6)
+
+
+@check(exercise="policy_evaluation", points=3, visibility="hidden",
+       message="Your values differ from the exact solution of the Bellman expectation equation on "
+               "random MDPs with stochastic policies. Weight each action's one-step return by "
+               "pi(a|s), and discount the next state's value by gamma.")
+def test_matches_exact_solution_on_random_mdps(submission):
+    for i, mdp in enumerate(seeded_random_mdps()):
+        pi = random_policy(mdp.n_states, mdp.n_actions, seed=i)
+        V = _shape_hint(submission.policy_evaluation(mdp, pi, 1e-10), mdp)
+        np.testing.assert_allclose(V, exact_policy_value(mdp, pi), atol=1e-6)
+
+
+@check(exercise="policy_evaluation", points=2, visibility="hidden",
+       message="Terminal states must have value 0 and must not pass value on: the episode is over, "
+               "so ignore their rows of P and R (mask them with mdp.terminal).")
+def test_terminal_states(submission):
+    for i, mdp in enumerate(seeded_random_mdps(n_terminal=2)):
+        pi = random_policy(mdp.n_states, mdp.n_actions, seed=i)
+        V = _shape_hint(submission.policy_evaluation(mdp, pi, 1e-10), mdp)
+        np.testing.assert_allclose(V, exact_policy_value(mdp, pi), atol=1e-6)
+
+
+@check(exercise="policy_evaluation", points=2, visibility="hidden",
+       message="Your evaluation of the uniform random policy on FrozenLake (slippery, gamma = 0.95) "
+               "is wrong. Holes and the goal are terminal states there.")
+def test_frozen_lake_uniform_policy(submission):
+    mdp = frozen_lake(0.95)
+    pi = uniform_policy(mdp)
+    V = _shape_hint(submission.policy_evaluation(mdp, pi, 1e-10), mdp)
+    np.testing.assert_allclose(V, exact_policy_value(mdp, pi), atol=1e-6)
+
+
+@check(exercise="policy_evaluation", points=1, visibility="hidden",
+       message="policy_evaluation must not modify the MDP's arrays or the policy it is given.")
+def test_inputs_untouched(submission):
+    mdp = seeded_random_mdps(n_terminal=1)[0]
+    pi = random_policy(mdp.n_states, mdp.n_actions, seed=0)
+    before = (mdp.P.copy(), mdp.R.copy(), pi.copy())
+    submission.policy_evaluation(mdp, pi, 1e-10)
+    for a, b in zip(before, (mdp.P, mdp.R, pi)):
+        np.testing.assert_array_equal(a, b)
