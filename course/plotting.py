@@ -75,8 +75,7 @@ def plot_value_grid(values: np.ndarray, *, ax: plt.Axes | None = None, policy: n
     if ax is None:
         _, ax = plt.subplots(figsize=(1.1 * values.shape[1] + 1, 1.1 * values.shape[0]))
     masked = np.ma.masked_invalid(values)
-    cmap = plt.get_cmap("viridis").copy()
-    cmap.set_bad("dimgray")
+    cmap = plt.get_cmap("viridis").with_extremes(bad="dimgray")
     im = ax.imshow(masked, cmap=cmap, vmin=vmin, vmax=vmax)
     for (r, c), v in np.ndenumerate(values):
         if np.isnan(v):

@@ -1,0 +1,3 @@
+"""Checks for notebook 02, tabular Q-learning and SARSA."""
+
+EXERCISES = ("epsilon_greedy", "q_learning_update", "sarsa_update")

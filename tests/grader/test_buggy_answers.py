@@ -1,0 +1,171 @@
+"""Realistic wrong answers are caught by the check that names the mistake, and
+correct answers written differently from solutions/ get full marks."""
+
+import textwrap
+
+import pytest
+
+from grader.registry import load_suite
+from grader.runner import grade
+
+PRELUDE = "import numpy as np\n\n"
+
+# (notebook, exercise, what is wrong, source, checks that must fail)
+BUGS = [
+    ("01_mdp", "policy_evaluation", "terminal states not masked", """
+        def policy_evaluation(mdp, policy, tol=1e-10):
+            V = np.zeros(mdp.n_states)
+            while True:
+                V_new = np.sum(policy * (mdp.R + mdp.gamma * mdp.P @ V), axis=1)
+                if np.max(np.abs(V_new - V)) < tol:
+                    return V_new
+                V = V_new
+        """, {"test_terminal_states", "test_hand_computed_two_state"}),
+    ("01_mdp", "policy_evaluation", "max over actions instead of the policy's average", """
+        def policy_evaluation(mdp, policy, tol=1e-10):
+            V = np.zeros(mdp.n_states)
+            for _ in range(10000):
+                V = np.where(mdp.terminal, 0, (mdp.R + mdp.gamma * mdp.P @ V).max(axis=1))
+            return V
+        """, {"test_matches_exact_solution_on_random_mdps", "test_frozen_lake_uniform_policy"}),
+    ("01_mdp", "bellman_optimality_backup", "mean over actions instead of max", """
+        def bellman_optimality_backup(mdp, V):
+            V = np.where(mdp.terminal, 0, V)
+            return np.where(mdp.terminal, 0, (mdp.R + mdp.gamma * mdp.P @ V).mean(axis=1))
+        """, {"test_hand_computed_backup", "test_matches_definition_on_random_mdps", "test_labyrinth_value_table"}),
+    ("01_mdp", "bellman_optimality_backup", "bootstraps from terminal states", """
+        def bellman_optimality_backup(mdp, V):
+            return np.where(mdp.terminal, 0, (mdp.R + mdp.gamma * mdp.P @ V).max(axis=1))
+        """, {"test_terminal_states"}),
+    ("01_mdp", "bellman_optimality_backup", "updates V in place", """
+        def bellman_optimality_backup(mdp, V):
+            V[mdp.terminal] = 0
+            V[:] = np.where(mdp.terminal, 0, (mdp.R + mdp.gamma * mdp.P @ V).max(axis=1))
+            return V
+        """, {"test_input_untouched"}),
+    ("01_mdp", "greedy_policy", "ignores the reward (argmax of expected next value)", """
+        def greedy_policy(mdp, V):
+            return np.argmax(mdp.P @ np.where(mdp.terminal, 0, V), axis=1)
+        """, {"test_optimal_on_random_mdps"}),
+    ("01_mdp", "greedy_policy", "argmax over the wrong axis", """
+        def greedy_policy(mdp, V):
+            return np.argmax(mdp.R + mdp.gamma * mdp.P @ V, axis=0)
+        """, {"test_hand_computed", "test_optimal_on_random_mdps"}),
+    ("02_tabular_q_learning", "epsilon_greedy", "explores only among the non-greedy actions", """
+        def epsilon_greedy(q_values, epsilon, rng):
+            best = int(np.argmax(q_values))
+            if rng.random() < epsilon:
+                others = [a for a in range(len(q_values)) if a != best]
+                return int(rng.choice(others))
+            return best
+        """, {"test_frequencies", "test_ties_broken_at_random"}),
+    ("02_tabular_q_learning", "epsilon_greedy", "uses the global np.random", """
+        def epsilon_greedy(q_values, epsilon, rng):
+            if np.random.random() < epsilon:
+                return int(np.random.randint(len(q_values)))
+            best = np.flatnonzero(q_values == q_values.max())
+            return int(np.random.choice(best))
+        """, {"test_uses_the_given_rng"}),
+    ("02_tabular_q_learning", "q_learning_update", "done = terminated or truncated", """
+        def q_learning_update(Q, t, alpha, gamma):
+            done = t.terminated or t.truncated
+            target = t.reward + (0.0 if done else gamma * Q[t.next_state].max())
+            delta = target - Q[t.state, t.action]
+            Q[t.state, t.action] += alpha * delta
+            return float(delta)
+        """, {"test_truncated_still_bootstraps", "test_matches_reference_on_random_transitions"}),
+    ("02_tabular_q_learning", "q_learning_update", "missing discount", """
+        def q_learning_update(Q, t, alpha, gamma):
+            target = t.reward + (0.0 if t.terminated else Q[t.next_state].max())
+            delta = target - Q[t.state, t.action]
+            Q[t.state, t.action] += alpha * delta
+            return float(delta)
+        """, {"test_hand_computed", "test_matches_reference_on_random_transitions"}),
+    ("02_tabular_q_learning", "q_learning_update", "returns the TD error after the update", """
+        def q_learning_update(Q, t, alpha, gamma):
+            target = t.reward + (0.0 if t.terminated else gamma * Q[t.next_state].max())
+            Q[t.state, t.action] += alpha * (target - Q[t.state, t.action])
+            return float(target - Q[t.state, t.action])
+        """, {"test_hand_computed", "test_in_place_single_entry"}),
+    ("02_tabular_q_learning", "sarsa_update", "Q-learning's max instead of the next action", """
+        def sarsa_update(Q, t, next_action, alpha, gamma):
+            target = t.reward + (0.0 if t.terminated else gamma * Q[t.next_state].max())
+            delta = target - Q[t.state, t.action]
+            Q[t.state, t.action] += alpha * delta
+            return float(delta)
+        """, {"test_uses_next_action_not_max", "test_learns_safe_cliff_path"}),
+    ("02_tabular_q_learning", "sarsa_update", "never stops the bootstrap", """
+        def sarsa_update(Q, t, next_action, alpha, gamma):
+            delta = t.reward + gamma * Q[t.next_state, next_action] - Q[t.state, t.action]
+            Q[t.state, t.action] += alpha * delta
+            return float(delta)
+        """, {"test_terminated_vs_truncated"}),
+]
+
+# Correct answers in another style than solutions/ (loops, other tie-breaking code).
+CORRECT = [
+    ("01_mdp", "policy_evaluation", """
+        def policy_evaluation(mdp, policy, tol=1e-10):
+            S, A = mdp.R.shape
+            V = [0.0] * S
+            while True:
+                delta, new = 0.0, list(V)
+                for s in range(S):
+                    if mdp.terminal[s]:
+                        continue
+                    v = 0.0
+                    for a in range(A):
+                        nxt = sum(mdp.P[s, a, s2] * V[s2] for s2 in range(S) if not mdp.terminal[s2])
+                        v += policy[s, a] * (mdp.R[s, a] + mdp.gamma * nxt)
+                    delta = max(delta, abs(v - V[s]))
+                    new[s] = v
+                V = new
+                if delta < tol:
+                    return np.array(V)
+        """),
+    ("01_mdp", "greedy_policy", """
+        def greedy_policy(mdp, V):
+            V = V * ~mdp.terminal
+            q = np.einsum("sat,t->sa", mdp.P, V) * mdp.gamma + mdp.R
+            out = q.argmax(1)
+            out[mdp.terminal] = 0
+            return out
+        """),
+    ("02_tabular_q_learning", "epsilon_greedy", """
+        def epsilon_greedy(q_values, epsilon, rng):
+            n = len(q_values)
+            if rng.uniform() < epsilon:
+                return int(rng.integers(0, n))
+            best = [a for a in range(n) if q_values[a] == max(q_values)]
+            return int(best[rng.integers(len(best))])
+        """),
+    ("02_tabular_q_learning", "sarsa_update", """
+        def sarsa_update(Q, t, next_action, alpha, gamma):
+            s, a, r, s2, terminated, _ = t
+            old = Q[s, a]
+            Q[s, a] = (1 - alpha) * old + alpha * (r + (0 if terminated else gamma * Q[s2, next_action]))
+            return (Q[s, a] - old) / alpha
+        """),
+]
+
+
+def _grade_one(tmp_path, notebook, exercise, source):
+    path = tmp_path / f"{notebook}.py"
+    path.write_text(PRELUDE + textwrap.dedent(source))
+    report = grade(path)
+    return next(e for e in report.exercises if e.name == exercise)
+
+
+@pytest.mark.parametrize("notebook, exercise, bug, source, must_fail", BUGS, ids=[b[2] for b in BUGS])
+def test_bug_is_caught_by_the_check_that_names_it(tmp_path, notebook, exercise, bug, source, must_fail):
+    ex = _grade_one(tmp_path, notebook, exercise, source)
+    failed = {c.name for c in ex.checks if c.status != "passed"}
+    assert must_fail <= failed, f"{bug}: expected {must_fail} to fail, failed: {failed}"
+    assert ex.points < load_suite("nb" + notebook).points_for(exercise)
+    assert all(c.feedback for c in ex.checks if c.status != "passed")
+
+
+@pytest.mark.parametrize("notebook, exercise, source", CORRECT, ids=[f"{c[1]}-alternative" for c in CORRECT])
+def test_correct_alternative_gets_full_marks(tmp_path, notebook, exercise, source):
+    ex = _grade_one(tmp_path, notebook, exercise, source)
+    assert ex.points == load_suite("nb" + notebook).points_for(exercise), [c.feedback for c in ex.checks]

@@ -1,0 +1,170 @@
+"""The grader, proven both ways: solutions score full marks, untouched stubs
+score zero without crashing, and bad submissions cost only what is broken."""
+
+import json
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from grader import build
+from grader.registry import load_suite, suite_keys
+from grader.runner import grade
+
+NOTEBOOKS = build.student_notebooks()
+
+
+def _points(report):
+    return {e.name: e.points for e in report.exercises}
+
+
+@pytest.mark.parametrize("nb_path", NOTEBOOKS, ids=lambda p: p.stem)
+def test_solved_notebook_scores_full_marks(nb_path, tmp_path):
+    solved = build.write_solved([nb_path], tmp_path)[0]
+    report = grade(solved)
+    assert not report.error
+    failing = [(e.name, c.name, c.feedback) for e in report.exercises for c in e.checks if c.status != "passed"]
+    assert not failing
+    assert report.points == report.possible == load_suite("nb" + nb_path.stem).total_points > 0
+
+
+@pytest.mark.parametrize("nb_path", NOTEBOOKS, ids=lambda p: p.stem)
+def test_untouched_notebook_scores_zero_as_not_implemented(nb_path):
+    report = grade(nb_path)
+    assert not report.error
+    assert report.points == 0 and report.possible > 0
+    assert {e.status for e in report.exercises} == {"not_implemented"}
+    assert all("not implemented" in e.summary for e in report.exercises)
+
+
+def test_every_notebook_has_a_suite_and_every_suite_a_notebook():
+    assert sorted("nb" + p.stem for p in NOTEBOOKS) == suite_keys()
+
+
+# --------------------------------------------------------------------------- bad input
+
+def test_missing_file(tmp_path):
+    report = grade(tmp_path / "01_mdp.ipynb")
+    assert "no such file" in report.error and report.points == 0
+
+
+def test_not_a_notebook(tmp_path):
+    path = tmp_path / "01_mdp.txt"
+    path.write_text("hello")
+    assert "expected a .ipynb notebook or a .py file" in grade(path).error
+
+
+def test_corrupt_notebook_json(tmp_path):
+    path = tmp_path / "01_mdp.ipynb"
+    path.write_text(NOTEBOOKS[0].read_text()[:500])  # truncated mid-file
+    assert "not valid notebook JSON" in grade(path).error
+
+
+def test_json_that_is_not_a_notebook(tmp_path):
+    path = tmp_path / "01_mdp.ipynb"
+    path.write_text(json.dumps({"hello": [1, 2]}))
+    assert "not a Jupyter notebook" in grade(path).error
+
+
+def test_unknown_notebook(tmp_path):
+    path = tmp_path / "homework.py"
+    path.write_text("x = 1\n")
+    assert "cannot tell which notebook" in grade(path).error
+
+
+def _solved_with(tmp_path, nb_stem: str, replace: dict[str, str], drop_metadata: bool = False) -> Path:
+    """The solved notebook with some exercise cells replaced by other source."""
+    nb_path = next(p for p in NOTEBOOKS if p.stem == nb_stem)
+    nb = build.solved_notebook(nb_path)
+    cells = build.exercise_cells(nb, load_suite("nb" + nb_stem).exercises)
+    for name, source in replace.items():
+        nb.cells[cells[name]].source = source
+    if drop_metadata:
+        for cell in nb.cells:
+            cell.metadata.pop("course", None)
+    out = tmp_path / f"{nb_stem}-student.ipynb"
+    nbformat.write(nb, out)
+    return out
+
+
+def _full(name):
+    return load_suite("nb01_mdp").points_for(name)
+
+
+def test_syntax_error_costs_only_that_exercise(tmp_path):
+    path = _solved_with(tmp_path, "01_mdp", {"policy_evaluation": "def policy_evaluation(mdp, policy, tol=1e-10:\n    pass"})
+    report = grade(path)
+    by = {e.name: e for e in report.exercises}
+    assert by["policy_evaluation"].status == "syntax_error" and by["policy_evaluation"].points == 0
+    assert "SyntaxError" in by["policy_evaluation"].summary and "line 1" in by["policy_evaluation"].summary
+    assert by["greedy_policy"].points == _full("greedy_policy")
+
+
+def test_infinite_loop_costs_only_that_exercise(tmp_path):
+    path = _solved_with(tmp_path, "01_mdp", {
+        "bellman_optimality_backup": "def bellman_optimality_backup(mdp, V):\n    while True:\n        pass"})
+    report = grade(path)
+    by = {e.name: e for e in report.exercises}
+    assert by["bellman_optimality_backup"].points == 0
+    assert any(c.status == "timeout" for c in by["bellman_optimality_backup"].checks)
+    assert by["policy_evaluation"].points == _full("policy_evaluation")
+    assert by["greedy_policy"].points == _full("greedy_policy")
+
+
+def test_crash_memory_bomb_and_garbage_cost_only_their_exercise(tmp_path):
+    path = _solved_with(tmp_path, "01_mdp", {
+        "policy_evaluation": "import os\ndef policy_evaluation(mdp, policy, tol=1e-10):\n    os._exit(3)",
+        "bellman_optimality_backup": "def bellman_optimality_backup(mdp, V):\n    x = [0] * 10**10\n    return x",
+        "greedy_policy": "def greedy_policy(mdp, V):\n    return 'banana'",
+    })
+    report = grade(path)
+    by = {e.name: e for e in report.exercises}
+    assert all(e.points == 0 for e in report.exercises)
+    assert by["policy_evaluation"].status == "stopped" and "exited with status 3" in by["policy_evaluation"].summary
+    assert all(c.status == "error" and "MemoryError" in c.feedback for c in by["bellman_optimality_backup"].checks)
+    assert all(c.status in ("failed", "error") for c in by["greedy_policy"].checks)
+
+
+def test_cell_that_raises_when_defined(tmp_path):
+    path = _solved_with(tmp_path, "01_mdp", {"greedy_policy": "import no_such_module\ndef greedy_policy(mdp, V):\n    return 0"})
+    by = {e.name: e for e in grade(path).exercises}
+    assert by["greedy_policy"].status == "load_error" and "no_such_module" in by["greedy_policy"].summary
+    assert by["policy_evaluation"].points == _full("policy_evaluation")
+
+
+def test_lost_metadata_and_extra_code_in_the_cell(tmp_path):
+    """Exercises are found by name; a training call left in the cell is not run."""
+    nb_path = NOTEBOOKS[0]
+    source = build.solution_sources(load_suite("nb01_mdp"))["policy_evaluation"]
+    path = _solved_with(tmp_path, "01_mdp", {
+        "policy_evaluation": source + "\nwhile True:  # a student's experiment, left in the cell\n    pass\n"},
+        drop_metadata=True)
+    report = grade(path)
+    assert report.points == report.possible, nb_path
+
+
+def test_hidden_checks_reveal_no_expected_values(tmp_path):
+    buggy = ("import numpy as np\n"
+             "def policy_evaluation(mdp, policy, tol=1e-10):\n"
+             "    return np.zeros(mdp.n_states) + 0.123456\n")
+    by = {e.name: e for e in grade(_solved_with(tmp_path, "01_mdp", {"policy_evaluation": buggy})).exercises}
+    for c in by["policy_evaluation"].checks:
+        if c.visibility == "hidden":
+            assert "DESIRED" not in c.feedback and "ACTUAL" not in c.feedback
+    public = [c for c in by["policy_evaluation"].checks if c.visibility == "public"]
+    assert any("0.123456" in c.feedback for c in public)  # public checks do show the assertion
+
+
+def test_cli_json_and_gradebook(tmp_path, capsys):
+    from grader.cli import main
+
+    solved = build.write_solved([NOTEBOOKS[0]], tmp_path / "solved")[0]
+    broken = tmp_path / "01_mdp-broken.ipynb"
+    broken.write_text("{")
+    book = tmp_path / "grades.csv"
+    assert main(["check", str(solved), str(broken), "--json", "--gradebook", str(book)]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data[0]["points"] == data[0]["possible"] > 0
+    assert data[1]["error"] and data[1]["points"] == 0
+    rows = book.read_text().splitlines()
+    assert rows[0].startswith("submission,notebook,policy_evaluation") and len(rows) == 3
