@@ -60,16 +60,18 @@ def plot_learning_curves(curves: Mapping[str, np.ndarray], x: np.ndarray | None 
     return ax
 
 
-_ARROWS = {0: "↑", 1: "→", 2: "↓", 3: "←"}  # FrozenLake uses 0=left, 1=down, 2=right, 3=up instead
+GRID_ARROWS = {0: "↑", 1: "→", 2: "↓", 3: "←"}  # course.mdp.grid_world's action order
+FROZEN_LAKE_ARROWS = {0: "←", 1: "↓", 2: "→", 3: "↑"}  # FrozenLake's: left, down, right, up
 
 
 def plot_value_grid(values: np.ndarray, *, ax: plt.Axes | None = None, policy: np.ndarray | None = None,
-                    arrows: Mapping[int, str] = _ARROWS, fmt: str = "{:.0f}", title: str | None = None,
+                    arrows: Mapping[int, str] = GRID_ARROWS, fmt: str = "{:.0f}", title: str | None = None,
                     labels: Sequence[Sequence[str]] | None = None, vmin=None, vmax=None) -> plt.Axes:
     """Heat map of a value grid (rows, cols), NaN cells drawn as walls.
 
     ``policy`` (rows, cols) of action indices adds an arrow per cell, drawn with
-    ``arrows``; ``labels`` (rows, cols) of strings overrides the printed numbers.
+    ``arrows`` (an action not in ``arrows``, e.g. -1 for a terminal cell, draws
+    none); ``labels`` (rows, cols) of strings overrides the printed numbers.
     """
     values = np.asarray(values, dtype=np.float64)
     if ax is None:

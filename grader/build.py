@@ -88,7 +88,23 @@ def _replace_exercises(nb_path: Path, make_source) -> nbformat.NotebookNode:
 
 
 def solved_notebook(nb_path: Path) -> nbformat.NotebookNode:
-    return _replace_exercises(nb_path, lambda src: src)
+    """Exercise cells filled in from solutions/, and reference outputs attached.
+
+    A student notebook carries no outputs. A cell whose printed output CI should
+    compare keeps the expected text in its metadata, ``{"course":
+    {"expected_stdout": "..."}}``, and starts with ``# NBVAL_CHECK_OUTPUT``; here
+    that text becomes the cell's stored output, which nbval compares (after
+    tests/nbval_sanitize.cfg) with what the cell prints.
+    """
+    nb = _replace_exercises(nb_path, lambda src: src)
+    for cell in nb.cells:
+        expected = cell.metadata.get("course", {}).get("expected_stdout") if cell.cell_type == "code" else None
+        if expected is not None:
+            if not cell.source.startswith("# NBVAL_CHECK_OUTPUT"):
+                raise ValueError(f"{nb_path}: a cell with expected_stdout must start with # NBVAL_CHECK_OUTPUT")
+            cell.outputs = [nbformat.v4.new_output("stream", name="stdout", text=expected)]
+            cell.execution_count = 1
+    return nb
 
 
 def stubbed_notebook(nb_path: Path) -> nbformat.NotebookNode:

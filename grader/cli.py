@@ -2,8 +2,9 @@
 
     grader check SUBMISSION...      grade notebooks or .py files (--json, --gradebook FILE)
     grader solve [NOTEBOOK...]      write solved notebooks (default: all) to build/solved/
-    grader stubs [--write]          check (or rewrite) the student stubs against solutions/
+    grader stubs [--write] [NB...]  check (or rewrite) the student stubs against solutions/
     grader list                     the suites, their exercises and points
+    grader bundle OUT               write the student bundle (no solutions, no hidden checks)
 
 Exit status of ``check``: 0 when every submission was graded -- an unreadable
 or broken submission is graded too, with 0 points and a message --, 2 on a
@@ -47,7 +48,7 @@ def _cmd_solve(args) -> int:
 
 def _cmd_stubs(args) -> int:
     status = 0
-    for nb in build.student_notebooks():
+    for nb in [Path(p) for p in args.notebooks] or build.student_notebooks():
         if args.write:
             build.write_stubs(nb)
             print(f"{nb.name}: stubs rewritten from solutions/")
@@ -73,6 +74,13 @@ def _cmd_list(args) -> int:
     return 0
 
 
+def _cmd_bundle(args) -> int:
+    from grader.bundle import write_bundle
+
+    print(write_bundle(Path(args.out)))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="grader", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -89,10 +97,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="build/solved")
     p.set_defaults(func=_cmd_solve)
     p = sub.add_parser("stubs", help="check the student stubs against solutions/")
+    p.add_argument("notebooks", nargs="*", help="default: every notebook in notebooks/")
     p.add_argument("--write", action="store_true", help="rewrite the stubs instead of checking them")
     p.set_defaults(func=_cmd_stubs)
     p = sub.add_parser("list", help="list suites, exercises and points")
     p.set_defaults(func=_cmd_list)
+    p = sub.add_parser("bundle", help="write the student bundle: no solutions, no hidden checks")
+    p.add_argument("out", help="a new folder")
+    p.set_defaults(func=_cmd_bundle)
     args = parser.parse_args(argv)
     return args.func(args)
 

@@ -55,3 +55,15 @@ def test_each_exercise_cell_runs_alone_with_the_notebooks_imports(nb_path):
         exec(nb.cells[cells[ex]].source, namespace)  # e.g. annotations need their imports
         with pytest.raises(NotImplementedError):
             namespace[ex](*[None] * namespace[ex].__code__.co_argcount)
+
+
+def test_compared_outputs_have_a_reference(nb_path):
+    """A cell marked for output comparison carries its expected text, and the
+    solved notebook turns that text into the output nbval compares."""
+    nb = nbformat.read(nb_path, as_version=4)
+    solved = build.solved_notebook(nb_path)
+    for cell, solved_cell in zip(nb.cells, solved.cells):
+        if cell.cell_type == "code" and cell.source.startswith("# NBVAL_CHECK_OUTPUT"):
+            expected = cell.metadata.get("course", {}).get("expected_stdout")
+            assert expected, "an NBVAL_CHECK_OUTPUT cell needs metadata course.expected_stdout"
+            assert solved_cell.outputs[0].text == expected and solved_cell.execution_count

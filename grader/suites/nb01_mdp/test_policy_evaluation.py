@@ -2,10 +2,10 @@
 
 import numpy as np
 
-from course.mdp import uniform_policy
+from course.mdp import deterministic_policy, grid_world, uniform_policy
 from grader.checks import Hint, check
-from grader.suites.nb01_mdp.mdps import (exact_policy_value, frozen_lake, random_policy, seeded_random_mdps,
-                                         two_state_mdp)
+from grader.suites.nb01_mdp.mdps import (exact_policy_value, frozen_lake, labyrinth_optimal_value, random_policy,
+                                         seeded_random_mdps, two_state_mdp)
 
 
 def _shape_hint(V, mdp):
@@ -24,7 +24,20 @@ def test_hand_computed_two_state(submission):
     np.testing.assert_allclose(V, [2.0, 0.0], atol=1e-6)
 
 
-@check(exercise="policy_evaluation", points=3, visibility="hidden",
+@check(exercise="policy_evaluation", points=1, visibility="public",
+       message="In the labyrinth (gamma = 0.9), the policy that always moves toward the goal by a "
+               "shortest path is worth 100 * 0.9**d in a cell d moves from the goal.")
+def test_labyrinth_shortest_path_policy(submission):
+    world = grid_world()
+    V_star = labyrinth_optimal_value(world)
+    # the move whose next cell is worth the most is a shortest-path move (rewards are 0 off the goal)
+    actions = np.argmax(world.mdp.P @ V_star, axis=1)
+    pi = deterministic_policy(actions, world.mdp.n_actions)
+    V = _shape_hint(submission.policy_evaluation(world.mdp, pi, 1e-10), world.mdp)
+    np.testing.assert_allclose(V, V_star, atol=1e-6)
+
+
+@check(exercise="policy_evaluation", points=2, visibility="hidden",
        message="Your values differ from the exact solution of the Bellman expectation equation on "
                "random MDPs with stochastic policies. Weight each action's one-step return by "
                "pi(a|s), and discount the next state's value by gamma.")
