@@ -76,5 +76,5 @@ def check(exercise: str, namespace: dict | None = None) -> CheckReport:
                 lines.append("        " + detail[name].replace("\n", "\n        "))
     head = f"{exercise}: {passed}/{len(by_name)} public checks passed"
     if passed == len(by_name):
-        head += " -- the hidden checks test more cases (terminal states, other MDPs, edge cases)"
+        head += " (the grader also runs hidden checks on more cases)"
     return CheckReport(exercise, [head, *lines], passed, len(by_name))
