@@ -33,15 +33,17 @@ def spec_of(item: pytest.Item) -> CheckSpec | None:
 
 class GraderPlugin:
     def __init__(self, exercise: str, namespace: dict, sink: Callable[[dict], None], *,
-                 public_only: bool = False, student_file: str = ""):
+                 public_only: bool = False, student_file: str = "", reference=None):
         self.exercise = exercise
         self.namespace = namespace
         self.sink = sink
         self.public_only = public_only
         self.student_file = student_file  # code-object filename of the student's cell
+        self.reference = reference  # the solutions module, loaded before the student's code ran
 
     def pytest_configure(self, config: pytest.Config) -> None:
         config._grader_namespace = self.namespace  # read by the `submission` fixture
+        config._grader_reference = self.reference  # read by the `reference` fixture
 
     def pytest_collection_modifyitems(self, session, config, items: list[pytest.Item]) -> None:
         keep, drop = [], []

@@ -16,9 +16,13 @@ lines already written still count and the missing checks are marked as such.
 
 from __future__ import annotations
 
+import importlib
+import importlib.abc
 import json
+import os
 import resource
 import sys
+from pathlib import Path
 
 
 def apply_limits(memory_mb: int, cpu_s: int) -> None:
@@ -27,6 +31,26 @@ def apply_limits(memory_mb: int, cpu_s: int) -> None:
     resource.setrlimit(resource.RLIMIT_CPU, (cpu_s, cpu_s + 5))
     resource.setrlimit(resource.RLIMIT_FSIZE, (64 * 1024 * 1024,) * 2)  # no filling the disk
     resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
+
+
+class _NoSolutions(importlib.abc.MetaPathFinder):
+    """Refuses ``import solutions...`` once the reference has been loaded, so that
+    a submission cannot hand in the reference answer as its own."""
+
+    def find_spec(self, name, path=None, target=None):
+        if name == "solutions" or name.startswith("solutions."):
+            raise ImportError("the course's solutions cannot be imported while grading")
+        return None
+
+
+def load_reference(suite_path: str):
+    """Import the suite's solutions module for the ``reference`` fixture, then
+    take it out of reach of the student's code."""
+    reference = importlib.import_module(f"solutions.{Path(suite_path).name}")
+    for name in [n for n in sys.modules if n == "solutions" or n.startswith("solutions.")]:
+        del sys.modules[name]
+    sys.meta_path.insert(0, _NoSolutions())
+    return reference
 
 
 def main() -> None:
@@ -42,6 +66,7 @@ def main() -> None:
 
     from grader.pytest_plugin import GraderPlugin, pytest_args
 
+    reference = load_reference(job["suite_path"])
     exercise = job["exercise"]
     filename = f"<your {exercise}>"
     namespace: dict = {"__name__": "__submission__"}
@@ -56,8 +81,10 @@ def main() -> None:
         emit({"event": "load_error", "detail": f"{type(exc).__name__}: {exc}"[:600]})
         return
     emit({"event": "loaded"})
-    plugin = GraderPlugin(exercise, namespace, emit, student_file=filename)
+    plugin = GraderPlugin(exercise, namespace, emit, student_file=filename, reference=reference)
     pytest.main(pytest_args(job["suite_path"]), plugins=[plugin])
+    out.close()
+    os._exit(0)  # do not wait for threads a submission may have left running
 
 
 if __name__ == "__main__":

@@ -35,7 +35,8 @@ def _suite_key(request: pytest.FixtureRequest) -> str:
 
 @pytest.fixture
 def reference(request: pytest.FixtureRequest) -> ModuleType:
-    return importlib.import_module(f"solutions.{_suite_key(request)}")
+    loaded = getattr(request.config, "_grader_reference", None)  # in the worker: loaded before the student's code
+    return loaded if loaded is not None else importlib.import_module(f"solutions.{_suite_key(request)}")
 
 
 @pytest.fixture

@@ -168,3 +168,15 @@ def test_cli_json_and_gradebook(tmp_path, capsys):
     assert data[1]["error"] and data[1]["points"] == 0
     rows = book.read_text().splitlines()
     assert rows[0].startswith("submission,notebook,policy_evaluation") and len(rows) == 3
+
+
+def test_handing_in_the_reference_solution_does_not_work(tmp_path):
+    path = tmp_path / "01_mdp.py"
+    path.write_text("from solutions.nb01_mdp import policy_evaluation\n"
+                    "import importlib\n"
+                    "def greedy_policy(mdp, V):\n"
+                    "    return importlib.import_module('solutions.nb01_mdp').greedy_policy(mdp, V)\n")
+    by = {e.name: e for e in grade(path).exercises}
+    assert by["policy_evaluation"].points == 0  # the import is not an exercise definition
+    assert by["greedy_policy"].points == 0
+    assert any("cannot be imported while grading" in c.feedback for c in by["greedy_policy"].checks)
