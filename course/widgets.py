@@ -35,7 +35,8 @@ def value_iteration_explorer(world: GridWorld, backup: Backup, gamma: float = 0.
 
     def redraw(*_):
         history = history_for(round(gamma_slider.value, 2))
-        k = min(k_slider.value, len(history) - 1)
+        k_slider.max = len(history) - 1  # value iteration stopped there (converged, or max_iter)
+        k = min(k_slider.value, k_slider.max)
         delta = np.max(np.abs(history[k] - history[k - 1])) if k else float("nan")
         with out:
             out.clear_output(wait=True)
