@@ -14,7 +14,6 @@ or, failing that, by a top-level ``def NAME`` in the cell.
 from __future__ import annotations
 
 import ast
-import copy
 import importlib
 import inspect
 from pathlib import Path
@@ -140,11 +139,3 @@ def write_stubs(nb_path: Path) -> None:
 def student_notebooks() -> list[Path]:
     return sorted(p for p in NOTEBOOKS_DIR.glob("[0-9][0-9]_*.ipynb"))
 
-
-def clean_copy(nb) -> nbformat.NotebookNode:
-    """The notebook without outputs or execution counts."""
-    nb = copy.deepcopy(nb)
-    for cell in nb.cells:
-        if cell.cell_type == "code":
-            cell.outputs, cell.execution_count = [], None
-    return nb

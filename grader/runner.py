@@ -100,10 +100,6 @@ def grade(path: str | Path, notebook: str | None = None, jobs: int = 2) -> Submi
     return report
 
 
-def grade_many(paths, notebook: str | None = None, jobs: int = 2) -> list[SubmissionReport]:
-    return [grade(p, notebook, jobs) for p in paths]
-
-
 def _peek_notebook(path: Path) -> str | None:
     if path.suffix != ".ipynb" or not path.is_file():
         return None

@@ -14,10 +14,6 @@ from grader.runner import grade
 NOTEBOOKS = build.student_notebooks()
 
 
-def _points(report):
-    return {e.name: e.points for e in report.exercises}
-
-
 @pytest.mark.parametrize("nb_path", NOTEBOOKS, ids=lambda p: p.stem)
 def test_solved_notebook_scores_full_marks(nb_path, tmp_path):
     solved = build.write_solved([nb_path], tmp_path)[0]

@@ -4,15 +4,12 @@ import numpy as np
 
 from course.envs import make_env
 from course.tabular import TDConfig, Transition, greedy_return, run_td_control
-from grader.checks import Hint, check
-from grader.suites.nb02_tabular_q_learning.transitions import random_cases, small_table
+from grader.checks import check
+from grader.suites.nb02_tabular_q_learning.transitions import as_td_error, random_cases, small_table
 
 
 def _update(submission, Q, t, next_action, alpha, gamma):
-    delta = submission.sarsa_update(Q, t, next_action, alpha, gamma)
-    if not isinstance(delta, (float, int, np.floating, np.integer)) or np.ndim(delta) != 0:
-        raise Hint(f"returned {type(delta).__name__}; expected the TD error as one float")
-    return float(delta)
+    return as_td_error(submission.sarsa_update(Q, t, next_action, alpha, gamma))
 
 
 @check(exercise="sarsa_update", points=2, visibility="public",

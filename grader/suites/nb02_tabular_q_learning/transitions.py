@@ -3,6 +3,14 @@
 import numpy as np
 
 from course.tabular import Transition
+from grader.checks import Hint
+
+
+def as_td_error(delta) -> float:
+    """The value an update returned, which must be one number: the TD error."""
+    if not isinstance(delta, (float, int, np.floating, np.integer)) or np.ndim(delta) != 0:
+        raise Hint(f"returned {type(delta).__name__}; expected the TD error as one float")
+    return float(delta)
 
 
 def small_table() -> np.ndarray:
