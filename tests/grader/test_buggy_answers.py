@@ -87,6 +87,14 @@ BUGS = [
             Q[t.state, t.action] += alpha * (target - Q[t.state, t.action])
             return float(target - Q[t.state, t.action])
         """, {"test_hand_computed", "test_in_place_single_entry"}),
+    ("02_tabular_q_learning", "q_learning_update", "updates a copy, not Q itself", """
+        def q_learning_update(Q, t, alpha, gamma):
+            Q = Q.copy()
+            target = t.reward + (0.0 if t.terminated else gamma * Q[t.next_state].max())
+            delta = target - Q[t.state, t.action]
+            Q[t.state, t.action] += alpha * delta
+            return float(delta)
+        """, {"test_in_place_single_entry", "test_learns_optimal_cliff_path"}),
     ("02_tabular_q_learning", "sarsa_update", "Q-learning's max instead of the next action", """
         def sarsa_update(Q, t, next_action, alpha, gamma):
             target = t.reward + (0.0 if t.terminated else gamma * Q[t.next_state].max())

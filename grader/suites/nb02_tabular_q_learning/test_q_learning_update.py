@@ -42,14 +42,14 @@ def test_truncated_still_bootstraps(submission):
 @check(exercise="q_learning_update", points=1, visibility="hidden",
        message="Update Q in place, and only the entry Q[s, a]; return the TD error computed *before* "
                "the update.")
-def test_in_place_single_entry(submission, reference):
+def test_in_place_single_entry(submission):
     for Q, t, _, alpha, gamma in random_cases(30, seed=0):
-        mine, ref = Q.copy(), Q.copy()
+        mine = Q.copy()
         delta = _update(submission, mine, t, alpha, gamma)
-        ref_delta = reference.q_learning_update(ref, t, alpha, gamma)
         changed = np.argwhere(~np.isclose(mine, Q)).tolist()
         assert changed in ([], [[t.state, t.action]]), "entries other than Q[s, a] changed"
-        assert abs(delta - ref_delta) < 1e-9
+        # whatever the target, Q[s, a] must have moved by alpha times the returned TD error
+        assert abs(mine[t.state, t.action] - (Q[t.state, t.action] + alpha * delta)) < 1e-9
 
 
 @check(exercise="q_learning_update", points=2, visibility="hidden",
