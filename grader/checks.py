@@ -20,6 +20,8 @@ show: ``raise Hint("you returned shape (16, 4); expected one value per state")``
 
 from __future__ import annotations
 
+import os
+
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal, TypeVar
@@ -28,6 +30,16 @@ F = TypeVar("F", bound=Callable)
 
 Visibility = Literal["public", "hidden"]
 DEFAULT_TIMEOUT_S = 5.0
+TIME_SCALE_ENV_VAR = "GRADER_TIME_SCALE"
+
+
+def time_scale() -> float:
+    """Factor on every check's time limit (``GRADER_TIME_SCALE``, default 1), for
+    machines slower than the one the limits were measured on."""
+    try:
+        return max(0.1, float(os.environ.get(TIME_SCALE_ENV_VAR, "1")))
+    except ValueError:
+        return 1.0
 
 
 @dataclass(frozen=True)

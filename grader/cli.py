@@ -14,10 +14,12 @@ usage error. It does not say whether a student passed.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
 from grader import build
+from grader.checks import TIME_SCALE_ENV_VAR
 from grader.registry import load_suite, suite_keys
 
 
@@ -25,6 +27,8 @@ def _cmd_check(args) -> int:
     from grader.report import format_json, format_text, write_gradebook
     from grader.runner import grade
 
+    if args.time_scale:
+        os.environ[TIME_SCALE_ENV_VAR] = str(args.time_scale)
     reports = []
     for path in args.paths:
         report = grade(path, notebook=args.notebook, jobs=args.jobs)
@@ -91,6 +95,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--gradebook", metavar="CSV", help="also write a gradebook (one row per submission)")
     p.add_argument("--brief", action="store_true", help="exercise totals only, no per-check lines")
     p.add_argument("--jobs", type=int, default=2, help="exercises graded in parallel (default 2)")
+    p.add_argument("--time-scale", type=float, metavar="X",
+                   help="multiply every check's time limit by X, on a slow machine (default 1)")
     p.set_defaults(func=_cmd_check)
     p = sub.add_parser("solve", help="build solved notebooks from solutions/")
     p.add_argument("notebooks", nargs="*")

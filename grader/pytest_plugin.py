@@ -16,7 +16,7 @@ from collections.abc import Callable
 
 import pytest
 
-from grader.checks import CheckSpec, Hint
+from grader.checks import CheckSpec, Hint, time_scale
 
 STATUSES = ("passed", "failed", "error", "timeout", "not_implemented")
 DETAIL_CHARS = 600
@@ -58,13 +58,13 @@ class GraderPlugin:
 
     @pytest.hookimpl(wrapper=True)
     def pytest_runtest_call(self, item: pytest.Item):
-        spec = spec_of(item)
+        limit = spec_of(item).timeout * time_scale()
 
         def on_alarm(signum, frame):
-            raise CheckTimeout(f"timed out after {spec.timeout:g} s")
+            raise CheckTimeout(f"timed out after {limit:g} s")
 
         previous = signal.signal(signal.SIGALRM, on_alarm)
-        signal.setitimer(signal.ITIMER_REAL, spec.timeout)
+        signal.setitimer(signal.ITIMER_REAL, limit)
         try:
             return (yield)
         finally:

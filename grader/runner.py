@@ -13,6 +13,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from grader.checks import time_scale
 from grader.extract import Exercise, Status, Submission, SubmissionError, read_submission
 from grader.registry import Suite, load_suite, suite_for_notebook, suite_keys
 from grader.sandbox import run_worker
@@ -128,7 +129,7 @@ def grade_exercise(suite: Suite, sub: Submission, ex: Exercise) -> ExerciseRepor
 
     checks = suite.checks_for(name)
     outcome = run_worker(suite.path, name, ex.source, sub.imports, {c.name for c in checks},
-                         timeout_s=sum(c.spec.timeout for c in checks), memory_mb=suite.memory_limit_mb)
+                         timeout_s=time_scale() * sum(c.spec.timeout for c in checks), memory_mb=suite.memory_limit_mb)
     if not outcome.loaded:
         why = outcome.load_error or outcome.stopped or "the worker stopped before running any check"
         msg = f"your cell ({ex.where}) could not be run on its own: {why}"

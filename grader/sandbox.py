@@ -64,7 +64,7 @@ def run_worker(suite_path: Path, exercise: str, source: str, imports: list[str],
 
 
 def _worker_env(tmp: str) -> dict[str, str]:
-    keep = ("PATH", "LANG", "LC_ALL", "VIRTUAL_ENV", "COURSE_FAST", "MUJOCO_GL")
+    keep = ("PATH", "LANG", "LC_ALL", "VIRTUAL_ENV", "COURSE_FAST", "MUJOCO_GL", "GRADER_TIME_SCALE")
     env = {k: v for k, v in os.environ.items() if k in keep}
     env.update(PYTHONPATH=str(REPO_ROOT), HOME=tmp, TMPDIR=tmp, PYTHONDONTWRITEBYTECODE="1",
                PYTEST_DISABLE_PLUGIN_AUTOLOAD="1", MPLBACKEND="Agg", COURSE_PROGRESS="0",

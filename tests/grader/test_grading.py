@@ -107,6 +107,14 @@ def test_infinite_loop_costs_only_that_exercise(tmp_path):
     assert by["greedy_policy"].points == _full("greedy_policy")
 
 
+def test_time_scale_stretches_the_limits(tmp_path, monkeypatch):
+    monkeypatch.setenv("GRADER_TIME_SCALE", "0.2")  # 5 s checks get 1 s
+    path = _solved_with(tmp_path, "01_mdp", {
+        "greedy_policy": "import time\ndef greedy_policy(mdp, V):\n    time.sleep(2)\n    return 0"})
+    by = {e.name: e for e in grade(path).exercises}
+    assert any("timed out after 1 s" in c.feedback for c in by["greedy_policy"].checks)
+
+
 def test_crash_memory_bomb_and_garbage_cost_only_their_exercise(tmp_path):
     path = _solved_with(tmp_path, "01_mdp", {
         "policy_evaluation": "import os\ndef policy_evaluation(mdp, policy, tol=1e-10):\n    os._exit(3)",
