@@ -147,15 +147,18 @@ def _scan(chunk: _Chunk, exercises: tuple[str, ...], found: dict[str, Exercise],
     imports.extend(ast.get_source_segment(source, n) for n in tree.body
                    if isinstance(n, (ast.Import, ast.ImportFrom)))
     defined = {n.name: n for n in tree.body if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))}
-    for name in set(defined) & set(exercises):
-        kept = [n for n in tree.body if isinstance(n, _KEEP) or _is_constant_assignment(n)]
-        code = "\n".join(_with_decorators(source, n) for n in kept)
+    wanted = set(defined) & set(exercises)
+    if not wanted:
+        return
+    lines = source.split("\n")
+    kept = [n for n in tree.body if isinstance(n, _KEEP) or _is_constant_assignment(n)]
+    code = "\n".join(_with_decorators(lines, n) for n in kept)  # the cell's definitions, shared by its exercises
+    for name in wanted:
         status = Status.NOT_IMPLEMENTED if _is_stub(defined[name]) else Status.FOUND
         found[name] = Exercise(name, status, code, chunk.where)
 
 
-def _with_decorators(source: str, node: ast.stmt) -> str:
-    lines = source.split("\n")
+def _with_decorators(lines: list[str], node: ast.stmt) -> str:
     start = min([node.lineno] + [d.lineno for d in getattr(node, "decorator_list", [])])
     return "\n".join(lines[start - 1:node.end_lineno])
 

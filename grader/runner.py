@@ -73,8 +73,9 @@ class SubmissionReport:
 def identify_suite(path: Path, notebook: str | None) -> Suite | None:
     """Which notebook a submission answers: its metadata, else its file name
     (``01_mdp.ipynb``, ``01_mdp-alice.ipynb``, ``alice_01_mdp.py``)."""
-    if notebook and suite_for_notebook(notebook):
-        return suite_for_notebook(notebook)
+    suite = suite_for_notebook(notebook) if notebook else None
+    if suite is not None:
+        return suite
     for key in suite_keys():
         if key[2:] in path.stem:
             return load_suite(key)

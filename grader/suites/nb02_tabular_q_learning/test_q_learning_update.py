@@ -2,10 +2,10 @@
 
 import numpy as np
 
-from course.envs import make_env
-from course.tabular import TDConfig, Transition, greedy_return, run_td_control
+from course.tabular import Transition
 from grader.checks import check
-from grader.suites.nb02_tabular_q_learning.transitions import as_td_error, random_cases, small_table
+from grader.suites.nb02_tabular_q_learning.transitions import (as_td_error, cliff_greedy_returns, random_cases,
+                                                                small_table)
 
 
 def _update(submission, Q, t, alpha, gamma):
@@ -68,10 +68,6 @@ def test_matches_reference_on_random_transitions(submission, reference):
                "episodes), your update should make the greedy policy walk the optimal path along the "
                "cliff (return -13) for most seeds.")
 def test_learns_optimal_cliff_path(submission, reference):
-    wins = 0
-    for seed in range(5):
-        env = make_env("CliffWalking-v1", seed=seed, max_episode_steps=200)
-        result = run_td_control(env, submission.q_learning_update, reference.epsilon_greedy,
-                                TDConfig(n_episodes=500), seed=seed, show_progress=False)
-        wins += greedy_return(env, result.Q) == -13
+    returns = cliff_greedy_returns(submission.q_learning_update, reference.epsilon_greedy, sarsa=False)
+    wins = sum(g == -13 for g in returns)
     assert wins >= 3, f"optimal on {wins}/5 seeds"
