@@ -18,6 +18,7 @@ import os
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -58,3 +59,31 @@ def make_env(env_id: str, seed: int | None = None, **kwargs: Any) -> gym.Env:
     >>> env = make_env("CliffWalking-v1", seed=0, max_episode_steps=200)
     """
     return SeededEnv(gym.make(env_id, **kwargs), seed)
+
+
+def get_sim_state(env: gym.Env):
+    """The simulator state behind the current observation, as a flat float64 array:
+    Pendulum's ``(theta, theta_dot)``, a MuJoCo model's ``qpos`` then ``qvel``."""
+    inner = env.unwrapped
+    if hasattr(inner, "data") and hasattr(inner.data, "qpos"):  # MuJoCo
+        return np.concatenate([inner.data.qpos, inner.data.qvel])
+    if hasattr(inner, "state"):
+        return np.array(inner.state, dtype=np.float64)
+    raise TypeError(f"no simulator state to save for {inner.spec.id if inner.spec else inner}")
+
+
+def set_sim_state(env: gym.Env, state) -> np.ndarray:
+    """Restore a state saved by :func:`get_sim_state` and return the matching observation.
+
+    Only the physics is restored; step it through ``env.unwrapped`` so that no
+    wrapper (a time limit, say) mistakes the restart for a continuation.
+    """
+    inner = env.unwrapped
+    state = np.asarray(state, dtype=np.float64)
+    if hasattr(inner, "data") and hasattr(inner.data, "qpos"):
+        nq = inner.data.qpos.size
+        inner.set_state(state[:nq], state[nq:])
+    else:
+        inner.state = state.copy()
+        inner.last_u = None
+    return inner._get_obs()

@@ -1,14 +1,22 @@
 """Realistic wrong answers are caught by the check that names the mistake, and
-correct answers written differently from solutions/ get full marks."""
+correct answers written differently from solutions/ get full marks.
 
+Notebooks 01-02 list their cases here; later notebooks each have a module
+``buggy_nbNN.py`` next to this file defining ``NOTEBOOK``, ``PRELUDE`` (the
+imports a submission would have), ``BUGS`` as ``(exercise, what is wrong,
+source, checks that must fail)`` and ``CORRECT`` as ``(exercise, source)``.
+"""
+
+import importlib
 import textwrap
+from pathlib import Path
 
 import pytest
 
 from grader.registry import load_suite
 from grader.runner import grade
 
-PRELUDE = "import numpy as np\n\n"
+PRELUDES = {"01_mdp": "import numpy as np\n\n", "02_tabular_q_learning": "import numpy as np\n\n"}
 
 # (notebook, exercise, what is wrong, source, checks that must fail)
 BUGS = [
@@ -157,9 +165,16 @@ CORRECT = [
 ]
 
 
+for _module in sorted(Path(__file__).parent.glob("buggy_nb*.py")):
+    _cases = importlib.import_module(_module.stem)
+    PRELUDES[_cases.NOTEBOOK] = _cases.PRELUDE
+    BUGS += [(_cases.NOTEBOOK, *case) for case in _cases.BUGS]
+    CORRECT += [(_cases.NOTEBOOK, *case) for case in _cases.CORRECT]
+
+
 def _grade_one(tmp_path, notebook, exercise, source):
     path = tmp_path / f"{notebook}.py"
-    path.write_text(PRELUDE + textwrap.dedent(source))
+    path.write_text(PRELUDES[notebook] + textwrap.dedent(source))
     report = grade(path)
     return next(e for e in report.exercises if e.name == exercise)
 
