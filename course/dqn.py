@@ -38,22 +38,22 @@ EVAL_SEED_OFFSET = 10_000  # evaluation environments are seeded with seed + this
 class DQNConfig:
     """Hyper-parameters of the course DQN, tuned to solve CartPole-v1 quickly on a CPU."""
 
-    total_steps: int = 30_000  # environment steps
-    buffer_size: int = 50_000  # replay capacity (transitions)
+    total_steps: int = 20_000  # environment steps
+    buffer_size: int = 1_000  # replay capacity: recent experience only (see notebook 03's experiment)
     batch_size: int = 64
     lr: float = 1e-3  # Adam
     gamma: float = 0.99
-    hidden: tuple[int, ...] = (64, 64)
+    hidden: tuple[int, ...] = (128, 128)
     learning_starts: int = 1_000  # random actions and no updates before this step
     train_every: int = 1  # env steps between training rounds
     gradient_steps: int = 1  # gradient steps per training round
-    target_update_every: int = 500  # env steps between hard copies into the target network
+    target_update_every: int = 100  # env steps between hard copies into the target network
     eps_start: float = 1.0
     eps_end: float = 0.05
     eps_decay_steps: int = 10_000
     double: bool = False  # call target(online, target_net, batch, gamma) instead
     max_grad_norm: float | None = None  # clip the gradient's norm (costs ~0.3 ms per step)
-    eval_every: int = 1_000  # env steps between evaluations
+    eval_every: int = 500  # env steps between evaluations
     eval_episodes: int = 5
     stop_at: float | None = None  # stop once a mean evaluation return reaches this value
 
@@ -69,6 +69,7 @@ class DQNResult:
     solved_step: int | None = None  # first evaluation step whose return reached config.stop_at
     solved_seconds: float | None = None  # training wall time until then
     losses: list[float] = field(default_factory=list)  # one per gradient step
+    eval_clock: list[float] = field(default_factory=list)  # training seconds at each evaluation
 
     def returns_on_grid(self, grid: np.ndarray) -> np.ndarray:
         """Training-episode returns as a step function of environment steps, read at ``grid``
@@ -91,7 +92,7 @@ def train_dqn(env_id: str, target: Callable, loss: Callable, epsilon: Callable,
     optimizer = torch.optim.Adam(q_net.parameters(), lr=config.lr, fused=True)  # fused: 3x cheaper on a CPU
     buffer = ReplayBuffer(config.buffer_size, obs_dim, seed=seed)
 
-    returns, ends, eval_steps, eval_returns, losses = [], [], [], [], []
+    returns, ends, eval_steps, eval_returns, eval_clock, losses = [], [], [], [], [], []
     solved_step = solved_seconds = None
     train_seconds, ep_return = 0.0, 0.0
     obs, _ = env.reset()
@@ -135,6 +136,7 @@ def train_dqn(env_id: str, target: Callable, loss: Callable, epsilon: Callable,
             score = evaluate(q_net, eval_env, config.eval_episodes)
             eval_steps.append(step)
             eval_returns.append(score)
+            eval_clock.append(train_seconds)
             if show_progress:
                 steps.set_postfix(eval_return=f"{score:.0f}", eps=f"{eps:.2f}")
             clock = time.perf_counter()
@@ -146,7 +148,7 @@ def train_dqn(env_id: str, target: Callable, loss: Callable, epsilon: Callable,
     env.close()
     eval_env.close()
     return DQNResult(q_net, np.array(returns), np.array(ends, dtype=np.int64), np.array(eval_steps),
-                     np.array(eval_returns), train_seconds, solved_step, solved_seconds, losses)
+                     np.array(eval_returns), train_seconds, solved_step, solved_seconds, losses, eval_clock)
 
 
 @torch.no_grad()

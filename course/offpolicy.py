@@ -70,6 +70,7 @@ class RunResult:
     solved_seconds: float | None = None
     buffer: ReplayBuffer | None = None
     logs: dict[str, list[float]] = field(default_factory=dict)  # what agent.update returned
+    eval_clock: list[float] = field(default_factory=list)  # training seconds at each evaluation
 
 
 def run_off_policy(env_id: str, agent, config: LoopConfig = LoopConfig(), *, seed: int = 0,
@@ -86,7 +87,7 @@ def run_off_policy(env_id: str, agent, config: LoopConfig = LoopConfig(), *, see
     rng = np.random.default_rng(seed)
     low, high = env.action_space.low, env.action_space.high
 
-    returns, ends, eval_steps, eval_returns = [], [], [], []
+    returns, ends, eval_steps, eval_returns, eval_clock = [], [], [], [], []
     logs: dict[str, list[float]] = {}
     solved_step = solved_seconds = None
     train_seconds = update_seconds = ep_return = 0.0
@@ -129,6 +130,7 @@ def run_off_policy(env_id: str, agent, config: LoopConfig = LoopConfig(), *, see
                 score = evaluate(agent, eval_env, config.eval_episodes)
                 eval_steps.append(step)
                 eval_returns.append(score)
+                eval_clock.append(train_seconds)
                 if show_progress:
                     steps.set_postfix(eval_return=f"{score:.0f}")
                 if config.stop_at is not None and score >= config.stop_at and solved_step is None:
@@ -141,7 +143,7 @@ def run_off_policy(env_id: str, agent, config: LoopConfig = LoopConfig(), *, see
     eval_env.close()
     return RunResult(agent, np.array(returns), np.array(ends, dtype=np.int64), np.array(eval_steps),
                      np.array(eval_returns), train_seconds, update_seconds, solved_step, solved_seconds,
-                     buffer, logs)
+                     buffer, logs, eval_clock)
 
 
 def evaluate(agent, env: gym.Env, n_episodes: int) -> float:

@@ -49,6 +49,7 @@ class CheckSpec:
     visibility: Visibility
     message: str
     timeout: float = DEFAULT_TIMEOUT_S  # seconds of wall time for this check in the worker
+    after_others: bool = False  # run last, and only if every other check of the exercise passed
 
 
 class Hint(AssertionError):
@@ -56,13 +57,19 @@ class Hint(AssertionError):
 
 
 def check(*, exercise: str, points: float, visibility: Visibility, message: str,
-          timeout: float = DEFAULT_TIMEOUT_S) -> Callable[[F], F]:
-    """Declare a pytest test as a graded check (see the module docstring)."""
+          timeout: float = DEFAULT_TIMEOUT_S, after_others: bool = False) -> Callable[[F], F]:
+    """Declare a pytest test as a graded check (see the module docstring).
+
+    ``after_others=True`` is for expensive checks (training an agent): they run
+    after the exercise's other checks and are not run, scoring 0, unless all
+    of those passed -- a learning check cannot pass with wrong arithmetic anyway,
+    and a student should fix the cheap, specific failures first.
+    """
     if visibility not in ("public", "hidden"):
         raise ValueError(f"visibility must be 'public' or 'hidden', got {visibility!r}")
     if points <= 0:
         raise ValueError("a check must be worth a positive number of points")
-    spec = CheckSpec(exercise, float(points), visibility, message, float(timeout))
+    spec = CheckSpec(exercise, float(points), visibility, message, float(timeout), bool(after_others))
 
     def decorate(fn: F) -> F:
         fn.__check__ = spec

@@ -40,6 +40,7 @@ class GraderPlugin:
         self.public_only = public_only
         self.student_file = student_file  # code-object filename of the student's cell
         self.reference = reference  # the solutions module, loaded before the student's code ran
+        self.all_passed = True  # so far, in this run
 
     def pytest_configure(self, config: pytest.Config) -> None:
         config._grader_namespace = self.namespace  # read by the `submission` fixture
@@ -54,7 +55,12 @@ class GraderPlugin:
             (keep if wanted else drop).append(item)
         if drop:
             config.hook.pytest_deselected(items=drop)
+        keep.sort(key=lambda item: spec_of(item).after_others)  # stable: file order otherwise
         items[:] = keep
+
+    def pytest_runtest_setup(self, item: pytest.Item) -> None:
+        if spec_of(item).after_others and not self.all_passed:
+            raise Hint("not run: it needs every other check of this exercise to pass first")
 
     @pytest.hookimpl(wrapper=True)
     def pytest_runtest_call(self, item: pytest.Item):
@@ -76,6 +82,7 @@ class GraderPlugin:
         report = yield
         if call.when == "call" or (call.when == "setup" and report.failed):
             record = self._record(item, call)
+            self.all_passed &= record["status"] == "passed"
             self.sink(record)
             if record["status"] == "timeout":  # the next checks would most likely loop too
                 item.session.shouldstop = "a check timed out"

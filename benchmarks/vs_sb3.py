@@ -1,0 +1,108 @@
+"""The course's DQN and TD3 against Stable-Baselines3, side by side on this machine.
+
+    .venv/bin/python benchmarks/vs_sb3.py dqn --seeds 0 1 2     # CartPole-v1, SB3: zoo settings, 50k steps
+    .venv/bin/python benchmarks/vs_sb3.py td3 --seeds 0 1 2     # Pendulum-v1, SB3: zoo settings, 20k steps
+
+Needs the `bench` extra (``.venv/bin/pip install -e ".[test,bench]"``). A script,
+not a test: it prints wall times and their ratio, which depend on the machine.
+For each seed it runs the course's agent (reference solutions, default
+configuration) and then SB3's, one after the other in the same process, both
+with ``torch.set_num_threads(--threads)``. Both use the protocol of
+``benchmarks/sb3_runs.py``: every 1000 steps the deterministic policy plays 10
+evaluation episodes on a separately seeded environment, evaluation time is kept
+off the training clock, and the whole budget is trained (no early stop), so
+"final" is the evaluation after the last update.
+
+Targets (issue 3 and 4): the course DQN reaches 475 in <= 1/3 of SB3's training
+time; the course TD3 reaches -200 in <= 1/5 of SB3's, with an equal or better
+final return.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # sb3_runs, next to this file
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository: course/, solutions/
+
+from sb3_runs import RunResult, sb3_dqn_cartpole, sb3_td3_pendulum  # noqa: E402
+
+from course.dqn import DQNConfig, train_dqn  # noqa: E402
+from course.offpolicy import LoopConfig, train_td3  # noqa: E402
+from solutions import nb03_dqn, nb06_ddpg, nb07_td3  # noqa: E402
+
+EVAL = dict(eval_every=1_000, eval_episodes=10)
+
+
+def _first_reaching(steps, returns, threshold) -> int | None:
+    return next((int(s) for s, r in zip(steps, returns) if r >= threshold), None)
+
+
+def course_dqn(seed: int, threshold: float = 475.0) -> RunResult:
+    config = replace(DQNConfig(), **EVAL)
+    r = train_dqn("CartPole-v1", nb03_dqn.dqn_target, nb03_dqn.dqn_loss, nb03_dqn.linear_epsilon, config,
+                  seed=seed, show_progress=False)
+    return _as_result(seed, r.eval_steps, r.eval_returns, r.train_seconds, threshold, _clock(r))
+
+
+def course_td3(seed: int, threshold: float = -200.0) -> RunResult:
+    r = train_td3("Pendulum-v1", target=nb07_td3.td3_target, critic_loss=nb07_td3.twin_critic_loss,
+                  delay_rule=nb07_td3.update_actor_now, actor_loss=nb06_ddpg.ddpg_actor_loss,
+                  soft_update=nb06_ddpg.soft_update, loop=replace(LoopConfig(), **EVAL), seed=seed,
+                  show_progress=False)
+    return _as_result(seed, r.eval_steps, r.eval_returns, r.train_seconds, threshold, _clock(r))
+
+
+def _clock(result) -> list[float]:
+    return list(result.eval_clock)
+
+
+def _as_result(seed, steps, returns, train_seconds, threshold, clock) -> RunResult:
+    reached = _first_reaching(steps, returns, threshold)
+    seconds = None if reached is None else clock[list(steps).index(reached)]
+    return RunResult("course", seed, reached, seconds, float(returns[-1]), train_seconds,
+                     list(zip(map(int, steps), map(float, returns))))
+
+
+def _median_seconds(results: list[RunResult]) -> float:
+    return statistics.median(math.inf if r.seconds_to_threshold is None else r.seconds_to_threshold
+                             for r in results)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("algo", choices=["dqn", "td3"])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--threads", type=int, default=1, help="torch.set_num_threads for both")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    ours, theirs = (course_dqn, sb3_dqn_cartpole) if args.algo == "dqn" else (course_td3, sb3_td3_pendulum)
+
+    results: dict[str, list[RunResult]] = {"course": [], "sb3": []}
+    for seed in args.seeds:
+        for name, run in (("course", lambda: ours(seed)), ("sb3", lambda: theirs(seed, threads=args.threads))):
+            r = run()
+            results[name].append(r)
+            secs = "never" if r.seconds_to_threshold is None else f"{r.seconds_to_threshold:6.1f} s"
+            print(f"{name:>6} seed {seed}: threshold reached at step {r.steps_to_threshold} after {secs} "
+                  f"of training; final return {r.final_return:7.1f}; {r.curve[-1][0]} steps in "
+                  f"{r.train_seconds:.1f} s", flush=True)
+
+    print()
+    med = {name: _median_seconds(rs) for name, rs in results.items()}
+    final = {name: statistics.median(r.final_return for r in rs) for name, rs in results.items()}
+    for name in results:
+        print(f"{name:>6}: median time to threshold {med[name]:.1f} s, median final return {final[name]:.1f}")
+    if math.isfinite(med["sb3"]) and med["sb3"] > 0:
+        print(f"ratio course / sb3 (time to threshold): {med['course'] / med['sb3']:.2f}")
+
+
+if __name__ == "__main__":
+    main()
