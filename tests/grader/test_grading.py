@@ -184,3 +184,17 @@ def test_handing_in_the_reference_solution_does_not_work(tmp_path):
     assert by["policy_evaluation"].points == 0  # the import is not an exercise definition
     assert by["greedy_policy"].points == 0
     assert any("cannot be imported while grading" in c.feedback for c in by["greedy_policy"].checks)
+
+
+def test_a_learning_check_waits_for_the_other_checks(tmp_path):
+    # a DQN target without the discount fails its arithmetic checks; the CartPole training
+    # run (after_others=True) is then reported as not run instead of costing a minute
+    path = tmp_path / "03_dqn.py"
+    path.write_text("import torch\n\n"
+                    "def dqn_target(target_net, batch, gamma):\n"
+                    "    with torch.no_grad():\n"
+                    "        return batch.reward + (1 - batch.terminated) * target_net(batch.next_obs).max(1).values\n")
+    ex = next(e for e in grade(path).exercises if e.name == "dqn_target")
+    learning = next(c for c in ex.checks if c.name == "test_learns_cartpole")
+    assert learning.status == "failed" and "needs every other check" in learning.feedback
+    assert any(c.status == "failed" and "discount" in c.feedback.lower() for c in ex.checks if c is not learning)
