@@ -29,8 +29,15 @@ from typing import Literal, TypeVar
 F = TypeVar("F", bound=Callable)
 
 Visibility = Literal["public", "hidden"]
+Tier = Literal["standard", "extended"]
 DEFAULT_TIMEOUT_S = 5.0
 TIME_SCALE_ENV_VAR = "GRADER_TIME_SCALE"
+EXTENDED_ENV_VAR = "GRADER_EXTENDED"
+
+
+def extended_tier() -> bool:
+    """Whether the extended tier is graded too (``GRADER_EXTENDED=1``, ``grader check --extended``)."""
+    return os.environ.get(EXTENDED_ENV_VAR, "").strip().lower() in ("1", "true", "yes")
 
 
 def time_scale() -> float:
@@ -50,6 +57,7 @@ class CheckSpec:
     message: str
     timeout: float = DEFAULT_TIMEOUT_S  # seconds of wall time for this check in the worker
     after_others: bool = False  # run last, and only if every other check of the exercise passed
+    tier: Tier = "standard"  # "extended": longer checks, graded only when asked for
 
 
 class Hint(AssertionError):
@@ -57,19 +65,26 @@ class Hint(AssertionError):
 
 
 def check(*, exercise: str, points: float, visibility: Visibility, message: str,
-          timeout: float = DEFAULT_TIMEOUT_S, after_others: bool = False) -> Callable[[F], F]:
+          timeout: float = DEFAULT_TIMEOUT_S, after_others: bool = False,
+          tier: Tier = "standard") -> Callable[[F], F]:
     """Declare a pytest test as a graded check (see the module docstring).
 
     ``after_others=True`` is for expensive checks (training an agent): they run
     after the exercise's other checks and are not run, scoring 0, unless all
     of those passed -- a learning check cannot pass with wrong arithmetic anyway,
     and a student should fix the cheap, specific failures first.
+
+    ``tier="extended"`` marks a check too long for routine grading (minutes of
+    training): the grader leaves it out, and its points out of the totals,
+    unless asked for with ``grader check --extended``.
     """
     if visibility not in ("public", "hidden"):
         raise ValueError(f"visibility must be 'public' or 'hidden', got {visibility!r}")
+    if tier not in ("standard", "extended"):
+        raise ValueError(f"tier must be 'standard' or 'extended', got {tier!r}")
     if points <= 0:
         raise ValueError("a check must be worth a positive number of points")
-    spec = CheckSpec(exercise, float(points), visibility, message, float(timeout), bool(after_others))
+    spec = CheckSpec(exercise, float(points), visibility, message, float(timeout), bool(after_others), tier)
 
     def decorate(fn: F) -> F:
         fn.__check__ = spec

@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 from grader import build
-from grader.checks import TIME_SCALE_ENV_VAR
+from grader.checks import EXTENDED_ENV_VAR, TIME_SCALE_ENV_VAR
 from grader.registry import load_suite, suite_keys
 
 
@@ -29,6 +29,8 @@ def _cmd_check(args) -> int:
 
     if args.time_scale:
         os.environ[TIME_SCALE_ENV_VAR] = str(args.time_scale)
+    if args.extended:
+        os.environ[EXTENDED_ENV_VAR] = "1"
     reports = []
     for path in args.paths:
         report = grade(path, notebook=args.notebook, jobs=args.jobs)
@@ -70,7 +72,9 @@ def _cmd_stubs(args) -> int:
 def _cmd_list(args) -> int:
     for key in suite_keys():
         suite = load_suite(key)
-        print(f"{suite.notebook}: {suite.total_points:g} points")
+        extra = load_suite(key, extended=True).total_points - suite.total_points
+        print(f"{suite.notebook}: {suite.total_points:g} points"
+              + (f" (+{extra:g} in the extended tier, --extended)" if extra else ""))
         for ex in suite.exercises:
             checks = suite.checks_for(ex)
             public = sum(c.spec.visibility == "public" for c in checks)
@@ -97,6 +101,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--jobs", type=int, default=2, help="exercises graded in parallel (default 2)")
     p.add_argument("--time-scale", type=float, metavar="X",
                    help="multiply every check's time limit by X, on a slow machine (default 1)")
+    p.add_argument("--extended", action="store_true",
+                   help="also grade the extended tier (checks that train for minutes; off by default)")
     p.set_defaults(func=_cmd_check)
     p = sub.add_parser("solve", help="build solved notebooks from solutions/")
     p.add_argument("notebooks", nargs="*")

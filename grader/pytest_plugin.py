@@ -33,7 +33,8 @@ def spec_of(item: pytest.Item) -> CheckSpec | None:
 
 class GraderPlugin:
     def __init__(self, exercise: str, namespace: dict, sink: Callable[[dict], None], *,
-                 public_only: bool = False, student_file: str = "", reference=None):
+                 public_only: bool = False, student_file: str = "", reference=None,
+                 only: set[str] | None = None):
         self.exercise = exercise
         self.namespace = namespace
         self.sink = sink
@@ -41,6 +42,7 @@ class GraderPlugin:
         self.student_file = student_file  # code-object filename of the student's cell
         self.reference = reference  # the solutions module, loaded before the student's code ran
         self.all_passed = True  # so far, in this run
+        self.only = only  # the check names the grader asked for (None: every check of the exercise)
 
     def pytest_configure(self, config: pytest.Config) -> None:
         config._grader_namespace = self.namespace  # read by the `submission` fixture
@@ -51,7 +53,8 @@ class GraderPlugin:
         for item in items:
             spec = spec_of(item)
             wanted = spec is not None and spec.exercise == self.exercise and \
-                (spec.visibility == "public" or not self.public_only)
+                (spec.visibility == "public" or not self.public_only) and \
+                (self.only is None or item.function.__name__ in self.only)
             (keep if wanted else drop).append(item)
         if drop:
             config.hook.pytest_deselected(items=drop)

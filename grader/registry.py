@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
-from grader.checks import DEFAULT_TIMEOUT_S, CheckSpec
+from grader.checks import DEFAULT_TIMEOUT_S, CheckSpec, extended_tier
 
 SUITES_DIR = Path(__file__).resolve().parent / "suites"
 DEFAULT_MEMORY_LIMIT_MB = 3072
@@ -94,15 +94,22 @@ def parse_checks(file: Path) -> list[Check]:
     return checks
 
 
+def load_suite(key: str, extended: bool | None = None) -> Suite:
+    """The suite ``key`` with the checks of the standard tier, and of the extended tier too when
+    ``extended`` (default: :func:`grader.checks.extended_tier`, i.e. ``GRADER_EXTENDED``)."""
+    return _load_suite(key, extended_tier() if extended is None else bool(extended))
+
+
 @cache
-def load_suite(key: str) -> Suite:
+def _load_suite(key: str, extended: bool) -> Suite:
     folder = SUITES_DIR / key
     init = folder / "__init__.py"
     if not init.is_file():
         raise KeyError(f"no grader suite {key!r} (looked for {init})")
     meta = _literal_assignments(ast.parse(init.read_text()))
     exercises = tuple(meta["EXERCISES"])
-    checks = [c for f in sorted(folder.glob("test_*.py")) for c in parse_checks(f)]
+    checks = [c for f in sorted(folder.glob("test_*.py")) for c in parse_checks(f)
+              if extended or c.spec.tier == "standard"]
     names = [(c.spec.exercise, c.name) for c in checks]
     if len(set(names)) != len(names):
         raise ValueError(f"suite {key}: check names must be unique within an exercise")
@@ -118,7 +125,7 @@ def suite_keys() -> list[str]:
     return sorted(p.name for p in SUITES_DIR.iterdir() if (p / "__init__.py").is_file())
 
 
-def suite_for_notebook(stem: str) -> Suite | None:
+def suite_for_notebook(stem: str, extended: bool | None = None) -> Suite | None:
     """The suite of notebook ``stem`` ("01_mdp"), or None."""
     key = "nb" + stem
-    return load_suite(key) if key in suite_keys() else None
+    return load_suite(key, extended) if key in suite_keys() else None

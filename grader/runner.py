@@ -70,24 +70,26 @@ class SubmissionReport:
 
 
 
-def identify_suite(path: Path, notebook: str | None) -> Suite | None:
+def identify_suite(path: Path, notebook: str | None, extended: bool | None = None) -> Suite | None:
     """Which notebook a submission answers: its metadata, else its file name
     (``01_mdp.ipynb``, ``01_mdp-alice.ipynb``, ``alice_01_mdp.py``)."""
-    suite = suite_for_notebook(notebook) if notebook else None
+    suite = suite_for_notebook(notebook, extended) if notebook else None
     if suite is not None:
         return suite
     for key in suite_keys():
         if key[2:] in path.stem:
-            return load_suite(key)
+            return load_suite(key, extended)
     return None
 
 
-def grade(path: str | Path, notebook: str | None = None, jobs: int = 2) -> SubmissionReport:
-    """Grade one file; never raises for a bad submission."""
+def grade(path: str | Path, notebook: str | None = None, jobs: int = 2,
+          extended: bool | None = None) -> SubmissionReport:
+    """Grade one file; never raises for a bad submission. ``extended`` adds the extended tier
+    (default: ``GRADER_EXTENDED``)."""
     path = Path(path)
     try:
         meta_notebook = _peek_notebook(path) if notebook is None else notebook
-        suite = identify_suite(path, meta_notebook)
+        suite = identify_suite(path, meta_notebook, extended)
         if suite is None:
             known = ", ".join(k[2:] for k in suite_keys())
             return SubmissionReport(str(path), None, f"{path}: cannot tell which notebook this answers "

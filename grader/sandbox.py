@@ -42,7 +42,7 @@ def run_worker(suite_path: Path, exercise: str, source: str, imports: list[str],
     with tempfile.TemporaryDirectory(prefix="grader-") as tmp:
         results = Path(tmp) / "results.jsonl"
         job = {"suite_path": str(suite_path), "exercise": exercise, "source": source, "imports": imports,
-               "results_path": str(results), "memory_mb": memory_mb, "cpu_s": int(timeout_s) + 5}
+               "checks": sorted(check_names), "results_path": str(results), "memory_mb": memory_mb, "cpu_s": int(timeout_s) + 5}
         deadline = timeout_s + STARTUP_S
         log = Path(tmp) / "worker.log"
         with open(log, "wb") as log_file:

@@ -81,7 +81,8 @@ def main() -> None:
         emit({"event": "load_error", "detail": f"{type(exc).__name__}: {exc}"[:600]})
         return
     emit({"event": "loaded"})
-    plugin = GraderPlugin(exercise, namespace, emit, student_file=filename, reference=reference)
+    plugin = GraderPlugin(exercise, namespace, emit, student_file=filename, reference=reference,
+                          only=set(job["checks"]))
     pytest.main(pytest_args(job["suite_path"]), plugins=[plugin])
     out.close()
     os._exit(0)  # do not wait for threads a submission may have left running

@@ -198,3 +198,22 @@ def test_a_learning_check_waits_for_the_other_checks(tmp_path):
     learning = next(c for c in ex.checks if c.name == "test_learns_cartpole")
     assert learning.status == "failed" and "needs every other check" in learning.feedback
     assert any(c.status == "failed" and "discount" in c.feedback.lower() for c in ex.checks if c is not learning)
+
+
+def test_the_extended_tier_is_graded_only_when_asked_for(tmp_path):
+    from grader.registry import load_suite as load
+
+    standard, extended = load("nb07_td3", extended=False), load("nb07_td3", extended=True)
+    extra = {c.name for c in extended.checks} - {c.name for c in standard.checks}
+    assert extra == {"test_td3_learns_halfcheetah"}
+    assert extended.total_points > standard.total_points
+    # a target that fails the unit checks: the extended check is selected, then not run (after_others)
+    path = tmp_path / "07_td3.py"
+    path.write_text("import torch\n\ndef td3_target(batch, target_actor, target_critic, gamma, eps, noise_std, "
+                    "noise_clip, action_low, action_high):\n    return batch.reward\n")
+    by_tier = {}
+    for flag in (False, True):
+        report = grade(path, extended=flag)
+        by_tier[flag] = {c.name: c for e in report.exercises if e.name == "td3_target" for c in e.checks}
+    assert "test_td3_learns_halfcheetah" not in by_tier[False]
+    assert "needs every other check" in by_tier[True]["test_td3_learns_halfcheetah"].feedback

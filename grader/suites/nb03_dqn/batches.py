@@ -17,6 +17,7 @@ from functools import cache
 
 import numpy as np
 import torch
+import torch.testing  # noqa: F401 -- its first use imports torch.distributed (seconds): do it at collection, not inside a timed check
 from torch import nn
 
 from course.envs import make_env
