@@ -38,7 +38,7 @@ def test_replay_buffer_samples_only_what_is_stored():
 
 
 def test_actor_stays_inside_per_dimension_bounds():
-    space = Box(low=np.array([-2.0, 0.0, -0.5]), high=np.array([2.0, 1.0, 3.0]))
+    space = Box(low=np.array([-2.0, 0.0, -0.5], dtype=np.float32), high=np.array([2.0, 1.0, 3.0], dtype=np.float32))
     torch.manual_seed(0)
     actor = Actor(4, space, hidden=(8,))
     with torch.no_grad():
