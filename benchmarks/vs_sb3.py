@@ -49,7 +49,7 @@ def course_dqn(seed: int, threshold: float = 475.0) -> RunResult:
     config = replace(DQNConfig(), **EVAL)
     r = train_dqn("CartPole-v1", nb03_dqn.dqn_target, nb03_dqn.dqn_loss, nb03_dqn.linear_epsilon, config,
                   seed=seed, show_progress=False)
-    return _as_result(seed, r.eval_steps, r.eval_returns, r.train_seconds, threshold, _clock(r))
+    return _as_result(seed, r, threshold)
 
 
 def course_td3(seed: int, threshold: float = -200.0) -> RunResult:
@@ -57,17 +57,15 @@ def course_td3(seed: int, threshold: float = -200.0) -> RunResult:
                   delay_rule=nb07_td3.update_actor_now, actor_loss=nb06_ddpg.ddpg_actor_loss,
                   soft_update=nb06_ddpg.soft_update, loop=replace(LoopConfig(), **EVAL), seed=seed,
                   show_progress=False)
-    return _as_result(seed, r.eval_steps, r.eval_returns, r.train_seconds, threshold, _clock(r))
+    return _as_result(seed, r, threshold)
 
 
-def _clock(result) -> list[float]:
-    return list(result.eval_clock)
-
-
-def _as_result(seed, steps, returns, train_seconds, threshold, clock) -> RunResult:
+def _as_result(seed, run, threshold) -> RunResult:
+    """A course run (DQNResult or offpolicy.RunResult) in sb3_runs' format."""
+    steps, returns = list(run.eval_steps), list(run.eval_returns)
     reached = _first_reaching(steps, returns, threshold)
-    seconds = None if reached is None else clock[list(steps).index(reached)]
-    return RunResult("course", seed, reached, seconds, float(returns[-1]), train_seconds,
+    seconds = None if reached is None else run.eval_clock[steps.index(reached)]
+    return RunResult("course", seed, reached, seconds, float(returns[-1]), run.train_seconds,
                      list(zip(map(int, steps), map(float, returns))))
 
 
