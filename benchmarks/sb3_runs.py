@@ -20,7 +20,12 @@ Evaluation protocol (the course's runs use the same one):
 - the training clock runs from the start of `learn()` to its end, minus the
   time spent in evaluations. `seconds_to_threshold` is that clock at the first
   evaluation whose mean return reaches the threshold;
-- training never stops early at the threshold: the whole budget is used.
+- training never stops early at the threshold: the whole budget is used;
+- after training, a final evaluation of `FINAL_EPISODES` episodes on one more
+  environment, seeded with `seed + 20_000`: the same start states for both
+  libraries, and enough episodes that the start states matter less than the
+  policy (one 10-episode evaluation of a good Pendulum policy moves by tens
+  between evaluations just from where the pendulum starts).
 
 SB3's off-policy loop collects `train_freq` steps at a time, so DQN
 (train_freq=256) ends at the first multiple of 256 past the budget (50_176
@@ -45,6 +50,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.noise import NormalActionNoise
 
 EVAL_SEED_OFFSET = 10_000
+FINAL_SEED_OFFSET, FINAL_EPISODES = 20_000, 100
 
 # rl-baselines3-zoo, hyperparams/dqn.yml, entry `CartPole-v1` ("Almost Tuned"), as shipped in rl-zoo3 2.9.2.
 ZOO_DQN_CARTPOLE = {
@@ -86,9 +92,10 @@ class RunResult:
     seed: int
     steps_to_threshold: int | None  # env steps at the first evaluation whose mean return >= threshold
     seconds_to_threshold: float | None  # training wall time (evaluation excluded) until then
-    final_return: float  # mean eval return at the end of training
+    final_return: float  # mean eval return at the end of training (the last 10-episode evaluation)
     train_seconds: float  # total training wall time, evaluation excluded
     curve: list[tuple[int, float]] = field(default_factory=list)  # (env steps, mean eval return)
+    final_return_100: float | None = None  # FINAL_EPISODES episodes after training, env seeded seed + 20_000
 
 
 def evaluate(model: BaseAlgorithm, env: gym.Env, episodes: int, seed: int | None = None) -> float:
@@ -156,8 +163,11 @@ def _run(model: BaseAlgorithm, env_id: str, seed: int, total_steps: int, eval_ev
     cb.run_eval()  # final evaluation, after the last update
     cb.eval_env.close()
     model.get_env().close()
+    final_env = gym.make(env_id)
+    final_100 = evaluate(model, final_env, FINAL_EPISODES, seed=seed + FINAL_SEED_OFFSET)
+    final_env.close()
     return RunResult("sb3", seed, cb.steps_to_threshold, cb.seconds_to_threshold,
-                     cb.curve[-1][1], train_seconds, cb.curve)
+                     cb.curve[-1][1], train_seconds, cb.curve, final_100)
 
 
 def _zoo_kwargs(params: dict) -> dict:
@@ -206,6 +216,7 @@ def main() -> None:
         secs = "never" if r.seconds_to_threshold is None else f"{r.seconds_to_threshold:.1f} s"
         print(f"sb3 {args.algo} seed {seed}: steps_to_threshold {r.steps_to_threshold}, "
               f"seconds_to_threshold {secs}, final_return {r.final_return:.1f}, "
+              f"final_return_100 {r.final_return_100:.1f}, "
               f"train_seconds {r.train_seconds:.1f}, steps {r.curve[-1][0]}", flush=True)
 
     # A seed that never reached the threshold counts as infinitely slow.
@@ -215,6 +226,7 @@ def main() -> None:
     print(f"median seconds_to_threshold: {'never' if math.isinf(med) else f'{med:.1f} s'} "
           f"({reached}/{len(results)} seeds reached it)")
     print(f"median final_return: {statistics.median(r.final_return for r in results):.1f}")
+    print(f"median final_return_100: {statistics.median(r.final_return_100 for r in results):.1f}")
 
 
 if __name__ == "__main__":

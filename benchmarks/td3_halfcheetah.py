@@ -4,8 +4,8 @@
     .venv/bin/python benchmarks/td3_halfcheetah.py --steps 20000  # a quick look
 
 The course's TD3 (reference solutions) with the TD3 paper's network size (two
-hidden layers of 256) and batch size 256, and its 10k steps of uniformly random
-actions before learning (Fujimoto et al., 2018). Every 5k steps the
+hidden layers of 256), batch size 256, soft-update rate 0.005, and its 10k steps
+of uniformly random actions before learning (Fujimoto et al., 2018). Every 5k steps the
 deterministic policy plays 5 episodes of 1000 steps; evaluation time is kept
 off the training clock.
 
@@ -37,7 +37,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
 
-    config = TD3Config(hidden=(256, 256))
+    config = TD3Config(hidden=(256, 256), tau=0.005)  # the TD3 paper's tau for MuJoCo
     loop = LoopConfig(total_steps=args.steps, batch_size=256, learning_starts=10_000, eval_every=5_000,
                       eval_episodes=5, buffer_size=max(args.steps, 1))
     start = time.perf_counter()

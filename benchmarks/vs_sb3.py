@@ -11,7 +11,13 @@ with ``torch.set_num_threads(--threads)``. Both use the protocol of
 ``benchmarks/sb3_runs.py``: every 1000 steps the deterministic policy plays 10
 evaluation episodes on a separately seeded environment, evaluation time is kept
 off the training clock, and the whole budget is trained (no early stop), so
-"final" is the evaluation after the last update.
+"final" is the evaluation after the last update; "final (100)" is one more
+evaluation after training, 100 episodes from the same start states for both.
+The course's TD3 trains for SB3's budget (20k steps) here, not for its own
+default (``LoopConfig.total_steps``), so that final returns compare like with like.
+
+``--config key=value ...`` overrides the course's DQNConfig / TD3Config fields
+(``--config hidden=64,64 gamma=0.98``), for trying settings side by side.
 
 Targets (issue 3 and 4): the course DQN reaches 475 in <= 1/3 of SB3's training
 time; the course TD3 reaches -200 in <= 1/5 of SB3's, with an equal or better
@@ -32,10 +38,13 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # sb3_runs, next to this file
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository: course/, solutions/
 
-from sb3_runs import RunResult, sb3_dqn_cartpole, sb3_td3_pendulum  # noqa: E402
+from sb3_runs import (FINAL_EPISODES, FINAL_SEED_OFFSET, ZOO_TD3_PENDULUM, RunResult,  # noqa: E402
+                      sb3_dqn_cartpole, sb3_td3_pendulum)
 
+from course import dqn  # noqa: E402
 from course.dqn import DQNConfig, train_dqn  # noqa: E402
-from course.offpolicy import LoopConfig, train_td3  # noqa: E402
+from course.envs import make_env  # noqa: E402
+from course.offpolicy import LoopConfig, TD3Config, evaluate, train_td3  # noqa: E402
 from solutions import nb03_dqn, nb06_ddpg, nb07_td3  # noqa: E402
 
 EVAL = dict(eval_every=1_000, eval_episodes=10)
@@ -45,28 +54,46 @@ def _first_reaching(steps, returns, threshold) -> int | None:
     return next((int(s) for s, r in zip(steps, returns) if r >= threshold), None)
 
 
-def course_dqn(seed: int, threshold: float = 475.0) -> RunResult:
-    config = replace(DQNConfig(), **EVAL)
+def course_dqn(seed: int, overrides: dict, threshold: float = 475.0) -> RunResult:
+    config = replace(DQNConfig(), **EVAL, **overrides)
     r = train_dqn("CartPole-v1", nb03_dqn.dqn_target, nb03_dqn.dqn_loss, nb03_dqn.linear_epsilon, config,
                   seed=seed, show_progress=False)
-    return _as_result(seed, r, threshold)
+    return _as_result("CartPole-v1", seed, r, lambda env, n: dqn.evaluate(r.q_net, env, n), threshold)
 
 
-def course_td3(seed: int, threshold: float = -200.0) -> RunResult:
+def course_td3(seed: int, overrides: dict, threshold: float = -200.0) -> RunResult:
+    loop = replace(LoopConfig(), total_steps=ZOO_TD3_PENDULUM["n_timesteps"], **EVAL)
     r = train_td3("Pendulum-v1", target=nb07_td3.td3_target, critic_loss=nb07_td3.twin_critic_loss,
                   delay_rule=nb07_td3.update_actor_now, actor_loss=nb06_ddpg.ddpg_actor_loss,
-                  soft_update=nb06_ddpg.soft_update, loop=replace(LoopConfig(), **EVAL), seed=seed,
-                  show_progress=False)
-    return _as_result(seed, r, threshold)
+                  soft_update=nb06_ddpg.soft_update, config=replace(TD3Config(), **overrides), loop=loop,
+                  seed=seed, show_progress=False)
+    return _as_result("Pendulum-v1", seed, r, lambda env, n: evaluate(r.agent, env, n), threshold)
 
 
-def _as_result(seed, run, threshold) -> RunResult:
-    """A course run (DQNResult or offpolicy.RunResult) in sb3_runs' format."""
+def _as_result(env_id, seed, run, evaluate_policy, threshold) -> RunResult:
+    """A course run (DQNResult or offpolicy.RunResult) in sb3_runs' format; ``evaluate_policy(env,
+    n_episodes)`` is the run's deterministic policy's mean return."""
     steps, returns = list(run.eval_steps), list(run.eval_returns)
     reached = _first_reaching(steps, returns, threshold)
     seconds = None if reached is None else run.eval_clock[steps.index(reached)]
+    final_env = make_env(env_id, seed=seed + FINAL_SEED_OFFSET)
+    final_100 = evaluate_policy(final_env, FINAL_EPISODES)
+    final_env.close()
     return RunResult("course", seed, reached, seconds, float(returns[-1]), run.train_seconds,
-                     list(zip(map(int, steps), map(float, returns))))
+                     list(zip(map(int, steps), map(float, returns))), final_100)
+
+
+def _override(text: str) -> tuple[str, object]:
+    """``key=value`` -> (key, value): ints, floats, booleans and comma-separated tuples of ints."""
+    key, value = text.split("=", 1)
+    if "," in value:
+        return key, tuple(int(v) for v in value.split(",") if v)
+    if value in ("True", "False"):
+        return key, value == "True"
+    try:
+        return key, int(value)
+    except ValueError:
+        return key, float(value)
 
 
 def _median_seconds(results: list[RunResult]) -> float:
@@ -79,26 +106,36 @@ def main() -> None:
     parser.add_argument("algo", choices=["dqn", "td3"])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--threads", type=int, default=1, help="torch.set_num_threads for both")
+    parser.add_argument("--config", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="override fields of the course's DQNConfig / TD3Config")
+    parser.add_argument("--only", choices=["course", "sb3"], help="run one side only")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
+    overrides = dict(map(_override, args.config))
     ours, theirs = (course_dqn, sb3_dqn_cartpole) if args.algo == "dqn" else (course_td3, sb3_td3_pendulum)
+    sides = (("course", lambda seed: ours(seed, overrides)), ("sb3", lambda seed: theirs(seed, threads=args.threads)))
 
     results: dict[str, list[RunResult]] = {"course": [], "sb3": []}
     for seed in args.seeds:
-        for name, run in (("course", lambda: ours(seed)), ("sb3", lambda: theirs(seed, threads=args.threads))):
-            r = run()
+        for name, run in sides:
+            if args.only not in (None, name):
+                continue
+            r = run(seed)
             results[name].append(r)
             secs = "never" if r.seconds_to_threshold is None else f"{r.seconds_to_threshold:6.1f} s"
             print(f"{name:>6} seed {seed}: threshold reached at step {r.steps_to_threshold} after {secs} "
-                  f"of training; final return {r.final_return:7.1f}; {r.curve[-1][0]} steps in "
-                  f"{r.train_seconds:.1f} s", flush=True)
+                  f"of training; final return {r.final_return:7.1f}, final (100) {r.final_return_100:7.1f}; "
+                  f"{r.curve[-1][0]} steps in {r.train_seconds:.1f} s", flush=True)
 
     print()
+    results = {name: rs for name, rs in results.items() if rs}
     med = {name: _median_seconds(rs) for name, rs in results.items()}
-    final = {name: statistics.median(r.final_return for r in rs) for name, rs in results.items()}
-    for name in results:
-        print(f"{name:>6}: median time to threshold {med[name]:.1f} s, median final return {final[name]:.1f}")
-    if math.isfinite(med["sb3"]) and med["sb3"] > 0:
+    for name, rs in results.items():
+        print(f"{name:>6}: median time to threshold {med[name]:.1f} s, median final return "
+              f"{statistics.median(r.final_return for r in rs):.1f}, median final (100) "
+              f"{statistics.median(r.final_return_100 for r in rs):.1f}, mean final (100) "
+              f"{statistics.mean(r.final_return_100 for r in rs):.1f}")
+    if len(results) == 2 and math.isfinite(med["sb3"]) and med["sb3"] > 0:
         print(f"ratio course / sb3 (time to threshold): {med['course'] / med['sb3']:.2f}")
 
 

@@ -169,7 +169,7 @@ class DDPGConfig:
     actor_lr: float = 1e-3
     critic_lr: float = 1e-3
     gamma: float = 0.99
-    tau: float = 0.005  # soft-update rate of the target networks
+    tau: float = 0.02  # soft-update rate of the target networks (see TD3Config.tau)
     noise: str = "ou"  # "ou" (Ornstein-Uhlenbeck, as in the paper) or "gaussian"
     sigma: float = 0.2  # noise scale, in units of the action box's half-width
     theta: float = 0.15  # OU mean reversion
@@ -271,7 +271,10 @@ class TD3Config:
     actor_lr: float = 1e-3
     critic_lr: float = 1e-3
     gamma: float = 0.99
-    tau: float = 0.005
+    # The papers' 0.001 (DDPG) and 0.005 (TD3) suit million-step MuJoCo runs. With gamma = 0.99 a target
+    # closes a gap at about tau * (1 - gamma) per update, so 0.005 spends a Pendulum budget of a few
+    # thousand updates catching up (notebook 07, Section 4); 0.02 reaches -200 in about half the steps.
+    tau: float = 0.02
     exploration_std: float = 0.1  # Gaussian exploration noise
     policy_noise: float = 0.2  # target policy smoothing: std of the noise on the target action
     noise_clip: float = 0.5  # ... clipped to +-noise_clip

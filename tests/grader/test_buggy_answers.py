@@ -9,6 +9,7 @@ source, checks that must fail)`` and ``CORRECT`` as ``(exercise, source)``.
 
 import importlib
 import textwrap
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -172,16 +173,30 @@ for _module in sorted(Path(__file__).parent.glob("buggy_nb*.py")):
     CORRECT += [(_cases.NOTEBOOK, *case) for case in _cases.CORRECT]
 
 
-def _grade_one(tmp_path, notebook, exercise, source):
-    path = tmp_path / f"{notebook}.py"
-    path.write_text(PRELUDES[notebook] + textwrap.dedent(source))
-    report = grade(path)
-    return next(e for e in report.exercises if e.name == exercise)
+@pytest.fixture(scope="module")
+def graded(request, tmp_path_factory):
+    """The reports of every case this session selected, graded up front two at a time: each case
+    runs in its own worker process, so two cores grade two cases at once."""
+    sources = {(p["notebook"], p["exercise"], p["source"]) for item in request.session.items
+               if item.module is request.module and hasattr(item, "callspec")
+               for p in [item.callspec.params]}
+    root = tmp_path_factory.mktemp("submissions")
+
+    def grade_case(i_case):
+        i, (notebook, exercise, source) = i_case
+        path = root / str(i) / f"{notebook}.py"
+        path.parent.mkdir()
+        path.write_text(PRELUDES[notebook] + textwrap.dedent(source))
+        report = grade(path, jobs=1)
+        return (notebook, exercise, source), next(e for e in report.exercises if e.name == exercise)
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        return dict(pool.map(grade_case, enumerate(sorted(sources))))
 
 
 @pytest.mark.parametrize("notebook, exercise, bug, source, must_fail", BUGS, ids=[b[2] for b in BUGS])
-def test_bug_is_caught_by_the_check_that_names_it(tmp_path, notebook, exercise, bug, source, must_fail):
-    ex = _grade_one(tmp_path, notebook, exercise, source)
+def test_bug_is_caught_by_the_check_that_names_it(graded, notebook, exercise, bug, source, must_fail):
+    ex = graded[notebook, exercise, source]
     failed = {c.name for c in ex.checks if c.status != "passed"}
     assert must_fail <= failed, f"{bug}: expected {must_fail} to fail, failed: {failed}"
     assert ex.points < load_suite("nb" + notebook).points_for(exercise)
@@ -189,6 +204,6 @@ def test_bug_is_caught_by_the_check_that_names_it(tmp_path, notebook, exercise, 
 
 
 @pytest.mark.parametrize("notebook, exercise, source", CORRECT, ids=[f"{c[1]}-alternative" for c in CORRECT])
-def test_correct_alternative_gets_full_marks(tmp_path, notebook, exercise, source):
-    ex = _grade_one(tmp_path, notebook, exercise, source)
+def test_correct_alternative_gets_full_marks(graded, notebook, exercise, source):
+    ex = graded[notebook, exercise, source]
     assert ex.points == load_suite("nb" + notebook).points_for(exercise), [c.feedback for c in ex.checks]

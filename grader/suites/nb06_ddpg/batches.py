@@ -171,7 +171,12 @@ def as_loss(loss) -> torch.Tensor:
 # --------------------------------------------------------------------------- learning runs
 
 def pendulum_loop(total_steps: int) -> LoopConfig:
-    """The learning checks' budget on Pendulum: the course's defaults, stopping at -250."""
+    """The learning checks' budget on Pendulum: the course's defaults, stopping at -250.
+
+    Measured with the reference solutions (``.venv/bin/python`` on this repository, evaluations every
+    500 steps): DDPG reaches -250 at 2000-3500 steps on seeds 0-9, TD3 at 2500-5000 (median 3000),
+    about 2 ms per step here. The checks give DDPG 5000 steps and TD3 6000, and use seeds 0-2.
+    """
     return LoopConfig(total_steps=total_steps, stop_at=-250.0, eval_every=500, eval_episodes=5)
 
 

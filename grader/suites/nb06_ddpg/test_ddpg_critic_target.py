@@ -121,13 +121,13 @@ def test_terminated_vs_truncated(submission):
 @check(exercise="ddpg_critic_target", points=4, visibility="hidden", timeout=60, after_others=True,
        message="Inside the course's DDPG (Pendulum-v1, the course's default networks and hyper-parameters, "
                "the reference OU noise, actor loss and soft update), your target should make the greedy "
-               "policy reach a mean evaluation return of -250 (5 episodes) within 7,000 environment steps "
+               "policy reach a mean evaluation return of -250 (5 episodes) within 5,000 environment steps "
                "for a majority of 3 seeds.")
 def test_ddpg_learns_pendulum(submission, reference):
     def train(seed):
         return train_ddpg(PENDULUM, ou_step=reference.ou_noise_step, soft_update=reference.soft_update,
                           critic_target=submission.ddpg_critic_target, actor_loss=reference.ddpg_actor_loss,
-                          loop=pendulum_loop(total_steps=7_000), seed=seed, show_progress=False)
+                          loop=pendulum_loop(total_steps=5_000), seed=seed, show_progress=False)
 
     wins, lines = majority_learns(train, seeds=(0, 1, 2))
     if wins < 2:

@@ -276,13 +276,13 @@ def test_terminated_vs_truncated(submission):
 @check(exercise="td3_target", points=4, visibility="hidden", timeout=60, after_others=True,
        message="Inside the course's TD3 (Pendulum-v1, the course's default networks and hyper-parameters, the "
                "reference twin-critic loss, delay rule, actor loss and soft update), your target should make "
-               "the greedy policy reach a mean evaluation return of -250 (5 episodes) within 8,000 environment "
+               "the greedy policy reach a mean evaluation return of -250 (5 episodes) within 6,000 environment "
                "steps for a majority of 3 seeds.")
 def test_td3_learns_pendulum(submission, reference):
     def train(seed):
         return train_td3(PENDULUM, target=submission.td3_target, critic_loss=reference.twin_critic_loss,
                          delay_rule=reference.update_actor_now, actor_loss=reference.ddpg_actor_loss,
-                         soft_update=reference.soft_update, config=TD3Config(), loop=pendulum_loop(total_steps=8_000),
+                         soft_update=reference.soft_update, config=TD3Config(), loop=pendulum_loop(total_steps=6_000),
                          seed=seed, show_progress=False)
 
     wins, lines = majority_learns(train, seeds=(0, 1, 2))
