@@ -14,7 +14,9 @@ off the training clock, and the whole budget is trained (no early stop), so
 "final" is the evaluation after the last update; "final (100)" is one more
 evaluation after training, 100 episodes from the same start states for both.
 The course's TD3 trains for SB3's budget (20k steps) here, not for its own
-default (``LoopConfig.total_steps``), so that final returns compare like with like.
+default (``LoopConfig.total_steps``), so that final returns compare like with like;
+the course's DQN keeps its own 20k (SB3's zoo budget is 50k), its target being
+the time to 475 only.
 
 ``--config key=value ...`` overrides the course's DQNConfig / TD3Config fields
 (``--config hidden=64,64 gamma=0.98``), for trying settings side by side.

@@ -163,7 +163,7 @@ def evaluate(agent, env: gym.Env, n_episodes: int) -> float:
 
 @dataclass(frozen=True)
 class DDPGConfig:
-    """DDPG's hyper-parameters (Lillicrap et al., 2016, with networks sized for a CPU)."""
+    """DDPG's hyper-parameters (Lillicrap et al., 2016), with networks and tau sized for short runs on a CPU."""
 
     hidden: tuple[int, ...] = (128, 128)
     actor_lr: float = 1e-3
