@@ -176,9 +176,10 @@ for _module in sorted(Path(__file__).parent.glob("buggy_nb*.py")):
 @pytest.fixture(scope="module")
 def graded(request, tmp_path_factory):
     """The reports of every case this session selected, graded up front two at a time: each case
-    runs in its own worker process, so two cores grade two cases at once."""
+    runs in its own worker process, so two cores grade two cases at once. (Session items from
+    elsewhere, nbval's notebook cells among them, have no ``module`` of this file.)"""
     sources = {(p["notebook"], p["exercise"], p["source"]) for item in request.session.items
-               if item.module is request.module and hasattr(item, "callspec")
+               if getattr(item, "module", None) is request.module and hasattr(item, "callspec")
                for p in [item.callspec.params]}
     root = tmp_path_factory.mktemp("submissions")
 
