@@ -162,14 +162,24 @@ def evaluate(agent, env: gym.Env, n_episodes: int) -> float:
 # --------------------------------------------------------------------------- agents
 
 @dataclass(frozen=True)
-class DDPGConfig:
-    """DDPG's hyper-parameters (Lillicrap et al., 2016), with networks and tau sized for short runs on a CPU."""
+class ActorCriticConfig:
+    """What DDPG's and TD3's hyper-parameters share: networks sized for a CPU, and tau for short runs."""
 
     hidden: tuple[int, ...] = (128, 128)
     actor_lr: float = 1e-3
     critic_lr: float = 1e-3
     gamma: float = 0.99
-    tau: float = 0.02  # soft-update rate of the target networks (see TD3Config.tau)
+    # Soft-update rate of the target networks. The papers' 0.001 (DDPG) and 0.005 (TD3) suit
+    # million-step MuJoCo runs. With gamma = 0.99 a target closes a gap at about tau * (1 - gamma) per
+    # update, so 0.005 spends a Pendulum budget of a few thousand updates catching up (notebook 07,
+    # Section 4); 0.02 reaches -200 in about half the steps.
+    tau: float = 0.02
+
+
+@dataclass(frozen=True)
+class DDPGConfig(ActorCriticConfig):
+    """DDPG's hyper-parameters (Lillicrap et al., 2016), with the shared ones of :class:`ActorCriticConfig`."""
+
     noise: str = "ou"  # "ou" (Ornstein-Uhlenbeck, as in the paper) or "gaussian"
     sigma: float = 0.2  # noise scale, in units of the action box's half-width
     theta: float = 0.15  # OU mean reversion
@@ -264,17 +274,10 @@ class DDPGAgent(_ActorCriticBase):
 
 
 @dataclass(frozen=True)
-class TD3Config:
-    """TD3's hyper-parameters (Fujimoto et al., 2018), noise in units of the action half-width."""
+class TD3Config(ActorCriticConfig):
+    """TD3's hyper-parameters (Fujimoto et al., 2018), with the shared ones of :class:`ActorCriticConfig`;
+    noise in units of the action half-width."""
 
-    hidden: tuple[int, ...] = (128, 128)
-    actor_lr: float = 1e-3
-    critic_lr: float = 1e-3
-    gamma: float = 0.99
-    # The papers' 0.001 (DDPG) and 0.005 (TD3) suit million-step MuJoCo runs. With gamma = 0.99 a target
-    # closes a gap at about tau * (1 - gamma) per update, so 0.005 spends a Pendulum budget of a few
-    # thousand updates catching up (notebook 07, Section 4); 0.02 reaches -200 in about half the steps.
-    tau: float = 0.02
     exploration_std: float = 0.1  # Gaussian exploration noise
     policy_noise: float = 0.2  # target policy smoothing: std of the noise on the target action
     noise_clip: float = 0.5  # ... clipped to +-noise_clip
