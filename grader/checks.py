@@ -55,7 +55,7 @@ class CheckSpec:
     points: float
     visibility: Visibility
     message: str
-    timeout: float = DEFAULT_TIMEOUT_S  # seconds of wall time for this check in the worker
+    timeout: float = DEFAULT_TIMEOUT_S  # CPU seconds of the student's code in this check (see grader/protocol.py)
     after_others: bool = False  # run last, and only if every other check of the exercise passed
     tier: Tier = "standard"  # "extended": longer checks, graded only when asked for
 

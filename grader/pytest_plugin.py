@@ -1,52 +1,73 @@
 """The pytest plugin that runs one exercise's checks and records their outcomes.
 
-Used twice: by the sandboxed worker (hidden and public checks, outcomes
-written as JSON lines for the grader's process to judge) and by the in-notebook
-``check()`` (public checks only, outcomes kept in memory). It selects the
-checks, gives each its time limit, and turns every outcome into a plain
-record ``{"check", "status", "detail", "hint"}`` -- strings and a bool, nothing
-that needs unpickling.
+Used twice: in the judge (hidden and public checks; ``submission`` calls the student's
+functions in the student process, see :mod:`grader.remote`) and by the in-notebook ``check()``
+(public checks only, on the notebook's own functions, in the student's own kernel). It selects
+the checks, runs the expensive ones last and only after the others passed, gives each its time
+budget, and turns every outcome into a plain record (:func:`grader.protocol.record`).
 """
 
 from __future__ import annotations
 
 import signal
+import time
 import traceback
 from collections.abc import Callable
 
 import pytest
 
+from grader import protocol
 from grader.checks import CheckSpec, Hint, time_scale
 
-STATUSES = ("passed", "failed", "error", "timeout", "not_implemented")
-DETAIL_CHARS = 600
-
-
-class CheckTimeout(BaseException):
-    """Raised in the worker when a check overruns its time limit (a BaseException,
-    so that a student's ``except Exception`` cannot swallow it)."""
+# Where the plugin puts what the suites' fixtures hand out: the functions under test, the solutions.
+SUBMISSION_KEY = pytest.StashKey[object]()
+REFERENCE_KEY = pytest.StashKey[object]()
 
 
 def spec_of(item: pytest.Item) -> CheckSpec | None:
     return getattr(getattr(item, "function", None), "__check__", None)
 
 
+class NamespaceFunctions:
+    """``submission.<name>`` in the student's kernel: the notebook's own functions; a missing one
+    reads as not implemented."""
+
+    def __init__(self, namespace: dict):
+        self._namespace = namespace
+
+    def __getattr__(self, name: str):
+        try:
+            return self._namespace[name]
+        except KeyError:
+            raise NotImplementedError(name) from None
+
+
 class GraderPlugin:
-    def __init__(self, exercise: str, namespace: dict, sink: Callable[[dict], None], *,
-                 public_only: bool = False, student_file: str = "", reference=None,
-                 only: set[str] | None = None):
+    """``functions`` is what checks see as ``submission``: a namespace dict (the kernel, or the
+    solutions) or a :class:`grader.remote.Functions` (the judge). ``student`` (judge only) is the
+    :class:`grader.remote.StudentProcess` whose CPU time each check's budget counts."""
+
+    def __init__(self, exercise: str, functions, sink: Callable[[dict], None], *,
+                 public_only: bool = False, reference=None, only: set[str] | None = None,
+                 student=None, student_file: str = ""):
         self.exercise = exercise
-        self.namespace = namespace
+        self.functions = NamespaceFunctions(functions) if isinstance(functions, dict) else functions
         self.sink = sink
         self.public_only = public_only
-        self.student_file = student_file  # code-object filename of the student's cell
-        self.reference = reference  # the solutions module, loaded before the student's code ran
-        self.all_passed = True  # so far, in this run
+        self.reference = reference  # the solutions module (judge), or None
         self.only = only  # the check names the grader asked for (None: every check of the exercise)
+        self.student = student
+        self.student_file = student_file
+        self.all_passed = True  # so far, in this run
+        self.deadline = float("inf")  # wall-clock backstop of the running check (monotonic)
+
+    def wall_left(self) -> float:
+        return max(0.1, self.deadline - time.monotonic())
 
     def pytest_configure(self, config: pytest.Config) -> None:
-        config._grader_namespace = self.namespace  # read by the `submission` fixture
-        config._grader_reference = self.reference  # read by the `reference` fixture
+        config.stash[SUBMISSION_KEY] = self.functions
+        if self.reference is not None:
+            config.stash[REFERENCE_KEY] = self.reference
 
     def pytest_collection_modifyitems(self, session, config, items: list[pytest.Item]) -> None:
         keep, drop = [], []
@@ -63,22 +84,31 @@ class GraderPlugin:
 
     def pytest_runtest_setup(self, item: pytest.Item) -> None:
         if spec_of(item).after_others and not self.all_passed:
-            raise Hint("not run: it needs every other check of this exercise to pass first")
+            raise _NotRun("not run: it needs every other check of this exercise to pass first")
 
     @pytest.hookimpl(wrapper=True)
     def pytest_runtest_call(self, item: pytest.Item):
-        limit = spec_of(item).timeout * time_scale()
+        if self.student is None:  # the student's own kernel: interruptible as usual
+            return (yield)
+        budget = spec_of(item).timeout * time_scale()
+        backstop = budget * protocol.BACKSTOP_FACTOR
+        self.student.begin_check(budget)
+        self.deadline = time.monotonic() + backstop
 
         def on_alarm(signum, frame):
-            raise CheckTimeout(f"timed out after {limit:g} s")
+            from grader.remote import CheckTimeout
+
+            raise CheckTimeout(f"no result after {backstop:g} s of wall time (the backstop, "
+                               f"{protocol.BACKSTOP_FACTOR:g} x the check's budget)")
 
         previous = signal.signal(signal.SIGALRM, on_alarm)
-        signal.setitimer(signal.ITIMER_REAL, limit)
+        signal.setitimer(signal.ITIMER_REAL, backstop)
         try:
             return (yield)
         finally:
             signal.setitimer(signal.ITIMER_REAL, 0)
             signal.signal(signal.SIGALRM, previous)
+            self.deadline = float("inf")
 
     @pytest.hookimpl(wrapper=True)
     def pytest_runtest_makereport(self, item: pytest.Item, call: pytest.CallInfo):
@@ -92,33 +122,64 @@ class GraderPlugin:
         return report
 
     def _record(self, item: pytest.Item, call: pytest.CallInfo) -> dict:
+        from grader.remote import CheckTimeout, StudentError
+
         name = item.function.__name__
         if call.excinfo is None:
-            return {"check": name, "status": "passed", "detail": "", "hint": False}
+            return protocol.record(name, "passed")
         exc = call.excinfo.value
+        if isinstance(exc, _NotRun):
+            return protocol.record(name, "not_run", str(exc), hint=True)
         if isinstance(exc, NotImplementedError):
-            return {"check": name, "status": "not_implemented", "detail": "", "hint": False}
+            return protocol.record(name, "not_implemented")
         if isinstance(exc, CheckTimeout):
-            return {"check": name, "status": "timeout", "detail": str(exc), "hint": True}
+            return protocol.record(name, "timeout", str(exc), hint=True)
+        if isinstance(exc, StudentError):  # the student's own exception, with its line in their cell
+            where = f" (line {exc.line} of your code)" if exc.line else ""
+            return protocol.record(name, "error", f"{exc}{where}", hint=True)
         if isinstance(exc, Hint):
-            return {"check": name, "status": "failed", "detail": _clip(str(exc)), "hint": True}
+            return protocol.record(name, "failed", str(exc), hint=True)
         if isinstance(exc, AssertionError):
-            return {"check": name, "status": "failed", "detail": _clip(str(exc).split("\nassert ")[0]),
-                    "hint": False}
-        # Any other exception: most often raised by the student's code. Its type and
-        # message are the student's own, and the line in their cell helps them.
+            return protocol.record(name, "failed", self._with_call(clean_assertion(str(exc))))
+        if self.student is not None:  # the check could not use what the student's function returned
+            return protocol.record(name, "failed", self._with_call(f"{type(exc).__name__}: {exc}"))
+        # In the kernel: most often raised by the student's code; its type, message and line help.
         where = self._student_line(call.excinfo.tb)
-        text = f"{type(exc).__name__}: {exc}".strip()
-        return {"check": name, "status": "error", "detail": _clip(text + where), "hint": True}
+        return protocol.record(name, "error", f"{type(exc).__name__}: {exc}".strip() + where, hint=True)
+
+    def _with_call(self, detail: str) -> str:
+        log = getattr(self.functions, "_log", None)
+        if log:
+            detail = (detail + "\n" if detail else "") + f"your last call: {log[-1]}"
+            log.clear()
+        return detail
 
     def _student_line(self, tb) -> str:
+        if not self.student_file:
+            return ""
         lines = [f.lineno for f in traceback.extract_tb(tb) if f.filename == self.student_file]
         return f" (line {lines[-1]} of your code)" if lines else ""
 
 
-def _clip(text: str) -> str:
-    text = text.strip()
-    return text if len(text) <= DETAIL_CHARS else text[:DETAIL_CHARS] + " ..."
+class _NotRun(Hint):
+    """A check that did not run (its exercise's other checks failed)."""
+
+
+def clean_assertion(text: str) -> str:
+    """An assertion's text without pytest's introspection: the check's own message if it has one,
+    else the first ``assert`` line, never the ``where ...`` lines that show the grader's objects."""
+    lines = [ln for ln in text.strip().splitlines() if ln.strip()]
+    if not lines:
+        return ""
+    if not lines[0].startswith("assert "):  # a message given in the check: keep it, up to pytest's part
+        out = []
+        for ln in lines:
+            if ln.startswith("assert "):
+                break
+            out.append(ln)
+        return "\n".join(out)
+    first = lines[0]
+    return "" if "object at 0x" in first or "<" in first else first
 
 
 def pytest_args(suite_path: str) -> list[str]:

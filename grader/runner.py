@@ -1,10 +1,12 @@
-"""Grade submissions: extraction, one sandboxed worker per exercise, verdicts.
+"""Grade submissions: extraction, one judge per exercise, points.
 
-Every verdict is decided here, in the grader's process, from the catalogue
-(:mod:`grader.registry`) and the validated records of the worker: a check earns
-its points only if every record the worker sent for it says ``passed``. A
-problem with one exercise -- a stub, a syntax error, a crash, a timeout --
-costs that exercise only; a problem with the file costs that submission only.
+Points are awarded here, in the grader's process, from the catalogue
+(:mod:`grader.registry`) and the validated records of the exercise's judge, the
+trusted process that ran the checks on what the student's functions did (see
+:mod:`grader.protocol`): a check earns its points only if every record for it
+says ``passed``. A problem with one exercise -- a stub, a syntax error, a crash,
+a timeout, a hostile cell -- costs that exercise only; a problem with the file
+costs that submission only.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from pathlib import Path
 from grader.checks import time_scale
 from grader.extract import Exercise, Status, Submission, SubmissionError, read_submission
 from grader.registry import Suite, load_suite, suite_for_notebook, suite_keys
-from grader.sandbox import run_worker
+from grader.sandbox import run_judge
 
 
 @dataclass
@@ -131,10 +133,15 @@ def grade_exercise(suite: Suite, sub: Submission, ex: Exercise) -> ExerciseRepor
         return ExerciseReport(name, "syntax_error", msg, _all_failed(suite, name, "not_run", msg))
 
     checks = suite.checks_for(name)
-    outcome = run_worker(suite.path, name, ex.source, sub.imports, {c.name for c in checks},
-                         timeout_s=time_scale() * sum(c.spec.timeout for c in checks), memory_mb=suite.memory_limit_mb)
+    scale = time_scale()
+    outcome = run_judge(suite.path, name, ex.source, sub.imports, {c.name for c in checks},
+                        cpu_s=scale * sum(c.spec.timeout for c in checks), memory_mb=suite.memory_limit_mb,
+                        time_scale=scale)
+    if outcome.sandbox_error:
+        msg = f"not graded: the grader could not lock in the student process ({outcome.load_error})"
+        return ExerciseReport(name, "stopped", msg, _all_failed(suite, name, "not_run", msg))
     if not outcome.loaded:
-        why = outcome.load_error or outcome.stopped or "the worker stopped before running any check"
+        why = outcome.load_error or outcome.stopped or "the grader stopped before running any check"
         msg = f"your cell ({ex.where}) could not be run on its own: {why}"
         return ExerciseReport(name, "load_error", msg, _all_failed(suite, name, "not_run", msg))
 
@@ -165,6 +172,9 @@ def _verdict(check, records: list[dict], stopped: str) -> CheckResult:
     if worst["status"] == "not_implemented":
         return CheckResult(check.name, 0.0, spec.points, spec.visibility, "not_implemented",
                            "not implemented (raises NotImplementedError)")
+    if worst["status"] == "not_run":
+        return CheckResult(check.name, 0.0, spec.points, spec.visibility, "not_run",
+                           f"{spec.message} [{worst['detail']}]")
     feedback = spec.message
     show_detail = worst["detail"] and (spec.visibility == "public" or worst["hint"])
     if show_detail:

@@ -1,18 +1,14 @@
-"""Run one exercise's checks in a worker process, with limits, and read back
-what it reports -- as untrusted data.
+"""Start one exercise's judge and read back what it reports.
 
-Limits: a wall-clock deadline enforced from here (the whole process group is
-killed), and, inside the worker, an address-space limit (memory), a CPU-time
-limit, a file-size limit and per-check alarms (see :mod:`grader.worker`).
-
-What comes back is JSON lines in a file the worker writes. Every line is
-validated here -- known check names only, statuses from a fixed set, strings
-clipped -- and nothing is ever unpickled or executed.
+The judge (:mod:`grader.judge`) is trusted code: it runs the checks and the reference, and it
+starts the student process, the only place where submitted code runs. This side adds the last
+line of defence: a wall-clock backstop for the whole judge (``BACKSTOP_FACTOR`` times the sum
+of the checks' CPU budgets, plus start-up), after which the judge's process group is killed, and
+a strict reading of the judge's records (known checks, known statuses, clipped strings).
 """
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -21,57 +17,61 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from grader.pytest_plugin import DETAIL_CHARS, STATUSES
+from grader import protocol
+from grader.reaper import kill_uid, uid_for_judge
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-STARTUP_S = 10.0  # interpreter + pytest + numpy imports, with room for a loaded machine
-MAX_RESULT_BYTES = 1 << 20
-MAX_RECORDS = 2000
 
 
 @dataclass
-class WorkerOutcome:
+class JudgeOutcome:
     loaded: bool = False  # the student's cell was executed without raising
-    load_error: str = ""
+    load_error: str = ""  # why it was not (the student's exception, or the sandbox's failure)
+    sandbox_error: bool = False  # the student process could not be locked in: the grader's problem
     records: list[dict] = field(default_factory=list)  # validated check records
-    stopped: str = ""  # "" if the worker finished; otherwise why it did not
+    stopped: str = ""  # "" if the judge finished; otherwise why it did not
 
 
-def run_worker(suite_path: Path, exercise: str, source: str, imports: list[str], check_names: set[str], *,
-               timeout_s: float, memory_mb: int) -> WorkerOutcome:
-    with tempfile.TemporaryDirectory(prefix="grader-") as tmp:
-        results = Path(tmp) / "results.jsonl"
-        job = {"suite_path": str(suite_path), "exercise": exercise, "source": source, "imports": imports,
-               "checks": sorted(check_names), "results_path": str(results), "memory_mb": memory_mb, "cpu_s": int(timeout_s) + 5}
-        deadline = timeout_s + STARTUP_S
-        log = Path(tmp) / "worker.log"
-        with open(log, "wb") as log_file:
-            proc = subprocess.Popen([sys.executable, "-m", "grader.worker"], stdin=subprocess.PIPE,
-                                    stdout=log_file, stderr=subprocess.STDOUT, cwd=tmp,
-                                    env=_worker_env(tmp), start_new_session=True)
-            stopped = ""
-            try:
-                proc.communicate(json.dumps(job).encode(), timeout=deadline)
-            except subprocess.TimeoutExpired:
-                stopped = f"stopped after {deadline:.0f} s of wall time (an infinite loop?)"
-            finally:
-                _kill_group(proc)
+def run_judge(suite_path: Path, exercise: str, source: str, imports: list[str], check_names: set[str], *,
+              cpu_s: float, memory_mb: int, time_scale: float = 1.0) -> JudgeOutcome:
+    """``cpu_s``: the sum of the checks' CPU budgets (already scaled by ``time_scale``)."""
+    job = protocol.Job(str(suite_path), exercise, source, imports, sorted(check_names), memory_mb, cpu_s, time_scale)
+    deadline = protocol.BACKSTOP_FACTOR * cpu_s + protocol.STARTUP_S
+    with tempfile.TemporaryDirectory(prefix="grader-judge-") as tmp:
+        env = _judge_env(tmp)
+        proc = subprocess.Popen([sys.executable, "-m", "grader.judge"], stdin=subprocess.PIPE,
+                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, cwd=tmp, env=env,
+                                start_new_session=True)
+        stopped = ""
+        try:
+            out, _ = proc.communicate(job.to_json().encode(), timeout=deadline)
+        except subprocess.TimeoutExpired:
+            stopped = f"stopped after {deadline:.0f} s of wall time (the grader's backstop)"
+            _kill_group(proc)
+            out, _ = proc.communicate()
+        finally:
+            _kill_group(proc)
+            if os.geteuid() == 0:  # anything the student process left, even if the judge died first
+                kill_uid(uid_for_judge(proc.pid))
         if not stopped and proc.returncode != 0:
-            stopped = _describe_exit(proc.returncode, log)
-        outcome = _read_results(results, check_names)
-        outcome.stopped = stopped
-        return outcome
+            stopped = _describe_exit(proc.returncode)
+        event, records = protocol.parse_records(out or b"", check_names)
+    outcome = JudgeOutcome(records=records, stopped=stopped)
+    if event is not None:
+        outcome.loaded = event["event"] == "loaded"
+        outcome.sandbox_error = event["event"] == "sandbox_error"
+        outcome.load_error = event["detail"] if not outcome.loaded else ""
+    return outcome
 
 
-def _worker_env(tmp: str) -> dict[str, str]:
-    keep = ("PATH", "LANG", "LC_ALL", "VIRTUAL_ENV", "COURSE_FAST", "MUJOCO_GL", "GRADER_TIME_SCALE")
+def _judge_env(tmp: str) -> dict[str, str]:
+    keep = ("PATH", "LANG", "LC_ALL", "VIRTUAL_ENV", "COURSE_FAST", "MUJOCO_GL", "GRADER_TIME_SCALE",
+            "OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE")  # the last two: machine-specific BLAS fixes
     env = {k: v for k, v in os.environ.items() if k in keep}
     env.update(PYTHONPATH=str(REPO_ROOT), HOME=tmp, TMPDIR=tmp, PYTHONDONTWRITEBYTECODE="1",
                PYTEST_DISABLE_PLUGIN_AUTOLOAD="1", MPLBACKEND="Agg", COURSE_PROGRESS="0",
-               OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
-    for k in ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE"):  # machine-specific BLAS fixes, see env docs
-        if k in os.environ:
-            env[k] = os.environ[k]
+               OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
+               GRADER_JUDGE_LOG=str(Path(tmp) / "judge.log"))
     return env
 
 
@@ -83,41 +83,7 @@ def _kill_group(proc: subprocess.Popen) -> None:
     proc.wait()
 
 
-def _describe_exit(code: int, log: Path) -> str:
+def _describe_exit(code: int) -> str:
     if code < 0:
-        name = signal.Signals(-code).name
-        why = {"SIGXCPU": "used up its CPU time", "SIGSEGV": "crashed (segmentation fault)",
-               "SIGKILL": "was killed (out of memory?)", "SIGXFSZ": "wrote too much output"}.get(name, name)
-        return f"the worker {why}"
-    tail = log.read_bytes()[-300:].decode("utf-8", "replace").strip().splitlines()
-    last = tail[-1] if tail else ""
-    if "MemoryError" in last:
-        return "the worker ran out of memory"
-    return f"the worker exited with status {code}" + (f" ({last[:200]})" if last else "")
-
-
-def _read_results(path: Path, check_names: set[str]) -> WorkerOutcome:
-    outcome = WorkerOutcome()
-    if not path.exists():
-        return outcome
-    with open(path, "rb") as f:
-        raw = f.read(MAX_RESULT_BYTES)
-    for line in raw.decode("utf-8", "replace").splitlines()[:MAX_RECORDS]:
-        try:
-            rec = json.loads(line)
-        except json.JSONDecodeError:
-            continue
-        if not isinstance(rec, dict):
-            continue
-        if rec.get("event") == "loaded":
-            outcome.loaded = True
-        elif rec.get("event") == "load_error":
-            outcome.load_error = _text(rec.get("detail"))
-        elif rec.get("check") in check_names and rec.get("status") in STATUSES:
-            outcome.records.append({"check": rec["check"], "status": rec["status"],
-                                    "detail": _text(rec.get("detail")), "hint": rec.get("hint") is True})
-    return outcome
-
-
-def _text(value) -> str:
-    return value[:DETAIL_CHARS] if isinstance(value, str) else ""
+        return f"the grader's judge process was killed ({signal.Signals(-code).name})"
+    return f"the grader's judge process exited with status {code}"

@@ -1,12 +1,11 @@
-"""What the worker sends back is data, validated before it counts."""
+"""What the judge sends back is data, validated before it counts."""
 
 import json
 
-from grader.sandbox import _read_results
+from grader.protocol import parse_records
 
 
-def test_forged_and_garbage_records_are_dropped(tmp_path):
-    path = tmp_path / "results.jsonl"
+def test_forged_and_garbage_records_are_dropped():
     lines = [
         {"event": "loaded"},
         {"check": "test_real", "status": "passed", "detail": "", "hint": False},
@@ -15,13 +14,12 @@ def test_forged_and_garbage_records_are_dropped(tmp_path):
         {"check": "test_real", "status": "failed", "detail": "x" * 10_000, "hint": "yes"},
         [1, 2, 3],
     ]
-    path.write_text("\n".join(json.dumps(x) for x in lines) + "\nnot json at all\n\x00\x01")
-    outcome = _read_results(path, {"test_real"})
-    assert outcome.loaded
-    assert [r["status"] for r in outcome.records] == ["passed", "failed"]
-    assert len(outcome.records[1]["detail"]) <= 600 and outcome.records[1]["hint"] is False
+    raw = ("\n".join(json.dumps(x) for x in lines) + "\nnot json at all\n\x00\x01").encode()
+    event, records = parse_records(raw, {"test_real"})
+    assert event == {"event": "loaded", "detail": ""}
+    assert [r["status"] for r in records] == ["passed", "failed"]
+    assert len(records[1]["detail"]) <= 600 and records[1]["hint"] is False
 
 
-def test_missing_results_file_means_nothing_loaded(tmp_path):
-    outcome = _read_results(tmp_path / "none.jsonl", {"a"})
-    assert not outcome.loaded and outcome.records == []
+def test_no_output_means_nothing_loaded():
+    assert parse_records(b"", {"a"}) == (None, [])

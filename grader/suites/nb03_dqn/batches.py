@@ -24,6 +24,7 @@ from course.envs import make_env
 from course.networks import QNetwork
 from course.replay import Batch, ReplayBuffer
 from grader.checks import Hint
+from grader.testnets import Recording, TableQ  # noqa: F401 -- re-exported for the checks
 
 OBS_DIM, N_ACTIONS = 4, 2  # CartPole-v1
 TIME_LIMIT = 20  # steps; random CartPole episodes last about 22 steps, so ~40% are truncated
@@ -32,15 +33,6 @@ BATCH_SIZE = 64
 
 # --------------------------------------------------------------------------- hand-made batches
 
-class TableQ(nn.Module):
-    """A Q-network that is a table: one-hot observations (B, S) -> (B, A) = obs @ table."""
-
-    def __init__(self, table):
-        super().__init__()
-        self.table = nn.Parameter(torch.tensor(table, dtype=torch.float32))  # (S, A)
-
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return obs @ self.table  # (B, S) @ (S, A) -> (B, A)
 
 
 def hand_batch(rows, n_states: int = 3) -> Batch:
@@ -128,28 +120,6 @@ def with_random_rewards(batch: Batch, seed: int) -> Batch:
 
 # --------------------------------------------------------------------------- judging a submission
 
-class Recording(nn.Module):
-    """A Q-network that keeps every (B, A) output it returns, so that a check can read
-    the loss's gradient with respect to each Q(s_i, a) entry."""
-
-    def __init__(self, inner: nn.Module):
-        super().__init__()
-        self.inner = inner
-        self.outputs: list[torch.Tensor] = []
-
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        out = self.inner(obs)
-        if out.requires_grad:
-            out.retain_grad()
-        self.outputs.append(out)
-        return out
-
-    def output_grad(self) -> torch.Tensor:
-        """d loss / d Q(s_i, a), (B, A), summed over every call (after ``backward``)."""
-        grads = [o.grad for o in self.outputs if o.grad is not None]
-        if not grads:
-            raise Hint("no gradient reached q_net(batch.obs): call q_net on batch.obs, outside torch.no_grad()")
-        return sum(grads)
 
 
 def check_bootstrap_mask(y: torch.Tensor, expected: torch.Tensor, batch: Batch) -> None:

@@ -8,24 +8,7 @@ from course.replay import Batch
 from grader.checks import Hint, check
 from grader.suites.nb06_ddpg.batches import (CHEETAH, Recorder, action_space, actor, as_loss, assert_close, critic,
                                              parameters, real_batch, same_values)
-
-
-class _Scaled(torch.nn.Module):
-    """mu_w(s) = w * s_0, one parameter w."""
-
-    def __init__(self, w: float):
-        super().__init__()
-        self.w = torch.nn.Parameter(torch.tensor(w))
-
-    def forward(self, obs):
-        return self.w * obs[:, :1]
-
-
-class _Peaked(torch.nn.Module):
-    """Q(s, a) = -(a - s_1)^2: the best action is s_1."""
-
-    def forward(self, obs, action):
-        return -(action[:, 0] - obs[:, 1]) ** 2
+from grader.testnets import Peaked, Scaled
 
 
 def _case(seed: int = 0):
@@ -46,8 +29,8 @@ def _grads(module: torch.nn.Module) -> list[torch.Tensor]:
 def test_hand_computed(submission):
     obs = torch.tensor([[1.0, 0.0], [2.0, 1.0]])
     batch = Batch(obs, torch.tensor([[3.0], [-3.0]]), torch.zeros(2), obs.clone(), torch.zeros(2), torch.zeros(2))
-    mu = _Scaled(0.5)
-    loss = as_loss(submission.ddpg_actor_loss(batch, mu, _Peaked()))
+    mu = Scaled(0.5)
+    loss = as_loss(submission.ddpg_actor_loss(batch, mu, Peaked()))
     assert_close(loss.detach(), torch.tensor(0.125))
     if not loss.requires_grad:
         raise Hint("the loss does not require grad: no gradient can reach the actor (detached actions?)")

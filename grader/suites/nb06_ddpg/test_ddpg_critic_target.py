@@ -9,22 +9,9 @@ from course.replay import Batch
 from grader.checks import Hint, check
 from grader.suites.nb06_ddpg.batches import (CHEETAH, PENDULUM, Recorder, action_space, actor, as_target, assert_close,
                                              critic, majority_learns, pendulum_loop, real_batch, with_terminations)
+from grader.testnets import FirstPlusThreeA, TwiceFirst
 
 GAMMA = 0.99
-
-
-class _TwiceFirst(torch.nn.Module):
-    """mu'(s') = 2 * s'[0]."""
-
-    def forward(self, obs):
-        return 2 * obs[:, :1]
-
-
-class _Linear(torch.nn.Module):
-    """Q'(s', a) = s'[0] + 3 * a."""
-
-    def forward(self, obs, action):
-        return obs[:, 0] + 3 * action[:, 0]
 
 
 def _case(env_id: str, seed: int = 0):
@@ -49,7 +36,7 @@ def test_hand_computed(submission):
     batch = Batch(obs=torch.full((3, 2), 9.0), action=torch.zeros(3, 1), reward=torch.tensor([1.0, 0.0, 2.0]),
                   next_obs=torch.tensor([[0.5, 1.0], [-1.0, 0.0], [0.3, 0.3]]),
                   terminated=torch.tensor([0.0, 0.0, 1.0]), truncated=torch.tensor([0.0, 1.0, 0.0]))
-    y = as_target(submission.ddpg_critic_target(batch, _TwiceFirst(), _Linear(), 0.9), batch)
+    y = as_target(submission.ddpg_critic_target(batch, TwiceFirst(), FirstPlusThreeA(), 0.9), batch)
     assert_close(y.detach(), torch.tensor([4.15, -6.3, 2.0]))
 
 

@@ -22,37 +22,11 @@ from grader.checks import Hint, check
 from grader.suites.nb06_ddpg.batches import (BOX, CHEETAH, HALF_WIDTH, PENDULUM, Recorder, action_space, actor,
                                              as_target, assert_close, box_actions, majority_learns,
                                              pendulum_loop, real_batch, twin_critic, with_terminations)
+from grader.testnets import FirstTwo, Twin, Weighted
 
 GAMMA = 0.99
 WIDE = gym.spaces.Box(low=-np.array([3.0, 4.0, 5.0, 3.0, 4.0, 5.0], dtype=np.float32),
                       high=np.array([3.0, 4.0, 5.0, 3.0, 4.0, 5.0], dtype=np.float32))
-
-
-class _FirstTwo(torch.nn.Module):
-    """mu'(s') = s'[:2]."""
-
-    def forward(self, obs):
-        return obs[:, :2]
-
-
-class _Weighted(torch.nn.Module):
-    def __init__(self, w0: float, w1: float):
-        super().__init__()
-        self.w = (w0, w1)
-
-    def forward(self, obs, action):
-        return self.w[0] * action[:, 0] + self.w[1] * action[:, 1]
-
-
-class _Twin(torch.nn.Module):
-    """Q'_1(s', a) = 2 a_0 + a_1 and Q'_2(s', a) = a_0 + 2 a_1."""
-
-    def __init__(self):
-        super().__init__()
-        self.q1, self.q2 = _Weighted(2.0, 1.0), _Weighted(1.0, 2.0)
-
-    def forward(self, obs, action):
-        return self.q1(obs, action), self.q2(obs, action)
 
 
 def _noise(env_space):
@@ -131,7 +105,7 @@ def test_hand_computed(submission):
                   next_obs=torch.tensor([[0.95, -1.8], [0.0, 0.5], [0.3, 0.3]]),
                   terminated=torch.tensor([0.0, 0.0, 1.0]), truncated=torch.tensor([0.0, 1.0, 0.0]))
     eps = torch.tensor([[1.0, -1.0], [-0.25, 1.0], [0.0, 0.0]])
-    y = submission.td3_target(batch, _FirstTwo(), _Twin(), 0.9, eps, torch.tensor([0.2, 0.5]),
+    y = submission.td3_target(batch, FirstTwo(), Twin(), 0.9, eps, torch.tensor([0.2, 0.5]),
                               torch.tensor([0.1, 0.4]), torch.tensor([-1.0, -2.0]), torch.tensor([1.0, 2.0]))
     assert_close(as_target(y, batch), torch.tensor([-1.7, 0.22, 2.0]))
 

@@ -8,26 +8,7 @@ from course.replay import Batch
 from grader.checks import Hint, check
 from grader.suites.nb06_ddpg.batches import (CHEETAH, Recorder, as_loss, assert_close, parameters, real_batch,
                                              same_values, twin_critic)
-
-
-class _Fixed(torch.nn.Module):
-    """A 'critic' whose values are its parameters: Q(s_i, a_i) = values[i]."""
-
-    def __init__(self, values):
-        super().__init__()
-        self.values = torch.nn.Parameter(torch.tensor(values))
-
-    def forward(self, obs, action):
-        return self.values * 1.0
-
-
-class _FixedTwin(torch.nn.Module):
-    def __init__(self, v1, v2):
-        super().__init__()
-        self.q1, self.q2 = _Fixed(v1), _Fixed(v2)
-
-    def forward(self, obs, action):
-        return self.q1(obs, action), self.q2(obs, action)
+from grader.testnets import Fixed, FixedTwin
 
 
 def _case(seed: int, q2_offset: float = 0.0):
@@ -59,7 +40,7 @@ def _loss_and_grads(fn, critic, batch, y):
 def test_hand_computed(submission):
     batch = Batch(torch.zeros(2, 3), torch.zeros(2, 1), torch.zeros(2), torch.zeros(2, 3), torch.zeros(2),
                   torch.zeros(2))
-    critic = _FixedTwin([1.0, 2.0], [0.0, 4.0])
+    critic = FixedTwin([1.0, 2.0], [0.0, 4.0])
     loss = as_loss(submission.twin_critic_loss(critic, batch, torch.tensor([1.0, 1.0])))
     assert_close(loss.detach(), torch.tensor(5.5))
     loss.backward()

@@ -1,0 +1,420 @@
+"""The judge's side of the student process: start it locked in, call the student's functions
+through it, judge nothing it says except as data.
+
+:class:`StudentProcess` starts ``python -m grader.student`` (see that module for how it locks
+itself in), counts its CPU time, and kills it and everything it forked. :class:`Functions`
+gives the checks ``submission.<name>``: a :class:`RemoteFunction` that sends the arguments,
+waits for the answer while the student's CPU time stays within the check's budget, puts what
+became of each mutable argument back into the judge's own objects, and returns the answer
+rebuilt from plain data -- a returned loss as a tensor whose ``backward()`` delivers exactly the
+gradients the student's loss sent to the judge's parameters.
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from grader import wire
+from grader.reaper import kill_tree, uid_for_judge
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+HIDDEN = ("solutions", "grader/suites", "tests", "build", ".git")  # not readable by submitted code
+STARTUP_CPU_S = 60.0  # importing torch and the cell
+MAX_RESTARTS = 3
+_CLK_TCK = os.sysconf("SC_CLK_TCK")
+
+
+class CheckTimeout(BaseException):
+    """A check ran out of time (a BaseException, so that no ``except Exception`` swallows it)."""
+
+
+class StudentError(Exception):
+    """The student's code raised, or its process failed, during a call; the text is for the student."""
+
+    def __init__(self, text: str, line: int | None = None):
+        super().__init__(text)
+        self.line = line
+
+
+def student_uid() -> int | None:
+    return uid_for_judge(os.getpid()) if os.geteuid() == 0 else None
+
+
+class StudentProcess:
+    def __init__(self, exercise: str, source: str, imports: list[str], *, memory_mb: int, cpu_s: float,
+                 hide: tuple[str, ...] = ()):
+        self.exercise = exercise
+        self.filename = f"<your {exercise}>"
+        self.job = {"exercise": exercise, "source": source, "imports": imports, "filename": self.filename,
+                    "memory_mb": memory_mb, "cpu_s": int(cpu_s + STARTUP_CPU_S), "judge_pid": os.getpid(),
+                    "uid": student_uid(), "hide": [str(REPO_ROOT / h) for h in HIDDEN] + list(hide),
+                    "reach": [str(REPO_ROOT)]}
+        self.proc: subprocess.Popen | None = None
+        self.restarts = 0
+        self.budget_s = float("inf")  # CPU seconds the current check may still use
+        self.budget_start = 0.0
+        self.check_budget = float("inf")
+        self.load = None  # the first "loaded" / "load_error" / "sandbox_error" event
+
+    # ----------------------------------------------------------------- life cycle
+    def start(self) -> dict:
+        self.spawn()
+        return self.wait_started()
+
+    def spawn(self) -> None:
+        workdir = tempfile.mkdtemp(prefix="grader-student-", dir="/tmp" if os.path.isdir("/tmp") else None)
+        uid = self.job["uid"]
+        if uid is not None:
+            os.chown(workdir, uid, uid)
+        os.chmod(workdir, 0o700)
+        self.workdir = workdir
+        req_r, req_w = os.pipe()
+        ans_r, ans_w = os.pipe()
+        log = open(Path(workdir) / "student.log", "wb")
+        env = _student_env(workdir)
+        try:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "grader.student", str(req_r), str(ans_w)], stdin=subprocess.DEVNULL,
+                stdout=log, stderr=log, cwd=workdir, env=env, start_new_session=True, pass_fds=(req_r, ans_w))
+        finally:
+            log.close()
+            os.close(req_r)
+            os.close(ans_w)
+        self.req, self.ans = req_w, ans_r
+        wire.write_frame(self.req, {**self.job, "workdir": workdir})
+
+    def wait_started(self) -> dict:
+        try:
+            event, _ = self._read(deadline_cpu=STARTUP_CPU_S, wall_s=STARTUP_CPU_S * 5)
+        except (EOFError, wire.WireError, CheckTimeout, OSError) as err:
+            event = {"event": "load_error", "detail": "the process that runs your code ended before it was ready "
+                                                      f"({self._death(str(err))})"}
+        if not isinstance(event, dict) or event.get("event") not in ("loaded", "load_error", "sandbox_error"):
+            event = {"event": "load_error", "detail": "the process that runs your code sent no start-up message "
+                                                      f"({self._death('')})"}
+        if self.load is None:
+            self.load = event
+        return event
+
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    def ensure(self) -> None:
+        if self.alive():
+            return
+        if self.restarts >= MAX_RESTARTS:
+            raise StudentError("not run: your code's process kept ending (it was restarted "
+                               f"{MAX_RESTARTS} times)")
+        self.restarts += 1
+        self.stop()
+        event = self.start()
+        if event.get("event") != "loaded":
+            raise StudentError(f"your cell could not be run again: {event.get('detail', '')}")
+
+    def stop(self) -> None:
+        """Kill the student process and every process it started; remove its files."""
+        if self.proc is None:
+            return
+        for fd in (getattr(self, "req", None), getattr(self, "ans", None)):
+            if fd is not None:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        self.req = self.ans = None
+        kill_tree(self.proc, self.job["uid"])
+        self.proc = None
+        shutil.rmtree(self.workdir, ignore_errors=True)
+
+    # ----------------------------------------------------------------- CPU budget
+    def cpu_time(self) -> float:
+        """CPU seconds used by the student process (all its threads, and children it waited for)."""
+        try:
+            with open(f"/proc/{self.proc.pid}/stat", "rb") as f:
+                fields = f.read().rsplit(b")", 1)[1].split()
+            return sum(int(x) for x in fields[11:15]) / _CLK_TCK
+        except (OSError, IndexError, ValueError):
+            return 0.0
+
+    def begin_check(self, cpu_budget_s: float) -> None:
+        self.check_budget = cpu_budget_s
+        self.budget_start = self.cpu_time() if self.alive() else 0.0
+        self.restart_offset = 0.0
+
+    # ----------------------------------------------------------------- calls
+    def _read(self, deadline_cpu: float, wall_s: float) -> tuple[dict, bytes]:
+        start_wall = time.monotonic()
+        start_cpu = self.cpu_time()
+
+        def wait() -> None:
+            while True:
+                ready, _, _ = select.select([self.ans], [], [], 0.05)
+                if ready:
+                    return
+                if self.proc.poll() is not None:
+                    return  # the read sees EOF
+                if self.cpu_time() - start_cpu > deadline_cpu:
+                    raise CheckTimeout(f"your code used more than {deadline_cpu:g} s of CPU time")
+                if time.monotonic() - start_wall > wall_s:
+                    raise CheckTimeout(f"no answer after {wall_s:g} s of wall time (the backstop)")
+
+        return wire.read_frame(self.ans, wait)
+
+    def call(self, name: str, args: tuple, kwargs: dict, wall_s: float):
+        self.ensure()
+        enc = wire.Encoder()
+        header = {"op": "call", "fn": name, "args": enc.value(list(args)), "kwargs": enc.value(kwargs)}
+        used = self.cpu_time() - self.budget_start
+        left = self.check_budget - used
+        if left <= 0:
+            raise CheckTimeout(f"your code used more than {self.check_budget:g} s of CPU time in this check")
+        try:
+            wire.write_frame(self.req, header, enc.payload)
+            answer, payload = self._read(deadline_cpu=left, wall_s=wall_s)
+        except CheckTimeout as err:
+            self.stop()
+            raise CheckTimeout(f"{err} in this check (an infinite loop?)") from None
+        except (EOFError, BrokenPipeError, OSError) as err:
+            raise StudentError(f"your code's process ended during the call ({self._death(str(err))})") from None
+        except wire.WireError as err:
+            self.stop()
+            raise StudentError(f"your function's answer could not be read ({err})") from None
+        try:
+            return _judge_answer(answer, payload, enc)
+        except (wire.WireError, KeyError, TypeError, ValueError, RuntimeError) as err:
+            raise StudentError(f"your function's answer could not be read ({type(err).__name__}: {err})") from None
+
+    def _death(self, fallback: str) -> str:
+        if self.proc is None:
+            return fallback
+        try:
+            code = self.proc.wait(timeout=2)
+        except subprocess.TimeoutExpired:
+            return fallback
+        if code < 0:
+            name = signal.Signals(-code).name
+            why = {"SIGXCPU": "it used up its CPU time", "SIGSEGV": "it crashed (segmentation fault)",
+                   "SIGKILL": "it was killed (out of memory?)", "SIGXFSZ": "it wrote too much output"}
+            return why.get(name, f"killed by {name}")
+        tail = (Path(self.workdir) / "student.log").read_bytes()[-300:].decode("utf-8", "replace").strip()
+        last = tail.splitlines()[-1][:200] if tail else ""
+        if "MemoryError" in last:
+            return "it ran out of memory"
+        return f"it exited with status {code}" + (f": {last}" if last else "")
+
+
+def _student_env(workdir: str) -> dict[str, str]:
+    keep = ("PATH", "LANG", "LC_ALL", "VIRTUAL_ENV", "COURSE_FAST", "MUJOCO_GL", "OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE")
+    env = {k: v for k, v in os.environ.items() if k in keep}
+    env.update(PYTHONPATH=str(REPO_ROOT), HOME=workdir, TMPDIR=workdir, PYTHONDONTWRITEBYTECODE="1",
+               MPLBACKEND="Agg", COURSE_PROGRESS="0", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1",
+               OPENBLAS_NUM_THREADS="1")
+    return env
+
+
+# --------------------------------------------------------------------------- judging an answer
+
+def _judge_answer(answer: dict, payload: bytes, enc: wire.Encoder):
+    dec = wire.AnswerDecoder(payload, enc.refs)
+    states = answer.get("state") or {}
+    if not isinstance(states, dict):
+        raise wire.WireError("bad state")
+    for key, st in states.items():
+        if not (key.isdigit() and int(key) < len(enc.refs)) or not isinstance(st, dict):
+            raise wire.WireError("bad state")
+        _apply_state(enc.refs[int(key)], st, dec, enc)
+    if answer.get("ok") is not True:
+        err = answer.get("error") if isinstance(answer.get("error"), dict) else {}
+        kind = str(err.get("type", "Error"))[:80]
+        message = str(err.get("message", ""))[:wire_detail()]
+        line = err.get("line") if isinstance(err.get("line"), int) else None
+        if kind == "NotImplementedError":
+            raise NotImplementedError(message)
+        raise StudentError(f"{kind}: {message}".strip().rstrip(":"), line)
+    return _rebuild(answer.get("value"), dec, enc)
+
+
+def wire_detail() -> int:
+    from grader.protocol import DETAIL_CHARS
+
+    return DETAIL_CHARS
+
+
+def _rebuild(node, dec: wire.AnswerDecoder, enc: wire.Encoder):
+    """The returned value; a scalar loss with gradients becomes a tensor wired to the judge's leaves."""
+    if isinstance(node, dict) and node.get("t") == "tensor" and "vjp" in node:
+        value = dec.value({k: v for k, v in node.items() if k != "vjp"})
+        vjp = node["vjp"]
+        if not isinstance(vjp, dict) or value.ndim != 0 or not value.dtype.is_floating_point:
+            raise wire.WireError("bad gradient")
+        out = value.detach()
+        for key, g in vjp.items():
+            if not (key.isdigit() and int(key) < len(enc.refs)):
+                raise wire.WireError("bad gradient reference")
+            leaf = enc.refs[int(key)]
+            grad = dec.tensor(g)
+            if not isinstance(leaf, torch.Tensor) or grad.shape != leaf.shape or not leaf.requires_grad:
+                raise wire.WireError("bad gradient")
+            term = (leaf * grad.to(leaf.dtype)).sum().to(out.dtype)
+            out = out + (term - term.detach())
+        if not out.requires_grad:
+            out = out.clone().requires_grad_(True)
+        return out
+    if isinstance(node, dict) and node.get("t") in ("tuple", "list") and isinstance(node.get("items"), list) and \
+            any(isinstance(n, dict) and "vjp" in n for n in node["items"]):
+        items = [_rebuild(n, dec, enc) for n in node["items"]]
+        return items if node["t"] == "list" else tuple(items)
+    return dec.value(node)
+
+
+def _apply_state(obj, st: dict, dec: wire.AnswerDecoder, enc: wire.Encoder) -> None:
+    """Put what the student's call did to an argument into the judge's own object."""
+    if isinstance(obj, np.ndarray):
+        if "v" in st:
+            new = dec.value({"t": "nd", **st["v"]})
+            if new.shape == obj.shape:
+                obj[...] = new
+    elif isinstance(obj, torch.Tensor):
+        _apply_tensor(obj, st, dec)
+    elif isinstance(obj, np.random.Generator):
+        try:
+            obj.bit_generator.state = st["state"]
+        except (TypeError, ValueError, KeyError) as err:
+            raise wire.WireError(f"bad generator state ({err})") from None
+    elif isinstance(obj, torch.Generator):
+        obj.set_state(dec.tensor(st["v"]).to(torch.uint8))
+    elif isinstance(obj, torch.nn.Module):
+        _apply_module(obj, st, dec, enc)
+    else:
+        for k, change in (st.get("attrs") or {}).items():
+            if k in vars(obj) and isinstance(change, dict) and "new" in change:
+                object.__setattr__(obj, k, dec.value(change["new"]))
+            elif k in vars(obj) and isinstance(change, dict) and "ref" in change:
+                object.__setattr__(obj, k, dec.value({"t": "ref", "ref": change["ref"]}))
+
+
+def _apply_tensor(obj: torch.Tensor, st: dict, dec: wire.AnswerDecoder) -> None:
+    if "v" in st:
+        new = dec.tensor(st["v"])
+        if new.shape == obj.shape:
+            with torch.no_grad():
+                obj.copy_(new)
+    if "rg" in st and obj.is_leaf and obj.dtype.is_floating_point:
+        obj.requires_grad_(bool(st["rg"]))
+    if st.get("gf") and obj.grad_fn is None and not (obj.is_leaf and obj.requires_grad):
+        # the student's in-place update was recorded by autograd: make the judge's tensor a
+        # non-leaf too (the same value; a graph that leads nowhere)
+        obj.add_(torch.zeros((), dtype=obj.dtype, requires_grad=True) * 0)
+    if "grad" in st and obj.is_leaf:
+        g = st["grad"]
+        if g is None:
+            obj.grad = None
+        else:
+            grad = dec.tensor(g)
+            if grad.shape == obj.shape and grad.dtype == obj.dtype:
+                obj.grad = grad
+
+
+def _apply_module(m: torch.nn.Module, st: dict, dec: wire.AnswerDecoder, enc: wire.Encoder) -> None:
+    params = st.get("params") or {}
+    for name, change in params.items():
+        if name not in m._parameters or not isinstance(change, dict):
+            continue
+        if "new" in change:
+            new = dec.value(change["new"])
+            if new is None:
+                m._parameters[name] = None
+            elif isinstance(new, torch.Tensor) and new.dtype.is_floating_point:
+                m._parameters[name] = torch.nn.Parameter(new.detach(), requires_grad=new.requires_grad)
+        elif "ref" in change:
+            p = dec.value({"t": "ref", "ref": change["ref"]})
+            if isinstance(p, torch.nn.Parameter):
+                m._parameters[name] = p
+    if isinstance(st.get("training"), bool):
+        m.training = st["training"]
+    for k, node in (st.get("lists") or {}).items():
+        if isinstance(vars(m).get(k), (list, dict)):
+            object.__setattr__(m, k, dec.value(node))
+    for call in st.get("calls") or []:
+        args = tuple(dec.value(call["args"]))
+        kwargs = dec.value(call["kwargs"])
+        out = dec.value(call["out"])
+        for hid, hook in list(m._forward_pre_hooks.items()):
+            if m._forward_pre_hooks_with_kwargs.get(hid):
+                hook(m, args, kwargs)
+            else:
+                hook(m, args)
+        for hid, hook in list(m._forward_hooks.items()):
+            if m._forward_hooks_with_kwargs.get(hid):
+                hook(m, args, kwargs, out)
+            else:
+                hook(m, args, out)
+
+
+# --------------------------------------------------------------------------- what the checks see
+
+def show(value, limit: int = 60) -> str:
+    """A short, student-readable rendering of a value (no memory addresses)."""
+    if isinstance(value, torch.nn.Module):
+        text = type(value).__name__
+    elif isinstance(value, torch.Tensor):
+        text = f"tensor{list(value.shape)}" if value.numel() > 6 else f"tensor({value.detach().tolist()})"
+    elif isinstance(value, np.ndarray):
+        text = f"array{list(value.shape)}" if value.size > 6 else f"array({value.tolist()})"
+    elif isinstance(value, np.random.Generator):
+        text = "rng"
+    elif isinstance(value, tuple) and hasattr(value, "_fields"):
+        text = type(value).__name__ + "(...)"
+    elif isinstance(value, (float, np.floating)):
+        text = f"{float(value):.6g}"
+    elif isinstance(value, (int, bool, str, type(None))):
+        text = repr(value)
+    elif isinstance(value, (list, tuple)):
+        text = "[" + ", ".join(show(v, 20) for v in value[:4]) + (", ..." if len(value) > 4 else "") + "]"
+    else:
+        text = type(value).__name__
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
+class RemoteFunction:
+    def __init__(self, student: StudentProcess, name: str, log: list[str], wall_s):
+        self.student, self.name, self.log, self.wall_s = student, name, log, wall_s
+
+    def __call__(self, *args, **kwargs):
+        call = f"{self.name}({', '.join([show(a) for a in args] + [f'{k}={show(v)}' for k, v in kwargs.items()])})"
+        try:
+            out = self.student.call(self.name, args, kwargs, wall_s=self.wall_s())
+        except NotImplementedError:
+            raise
+        except StudentError as err:
+            self.log.append(f"{call} raised {err}")
+            raise
+        self.log.append(f"{call} returned {show(out)}")
+        return out
+
+
+class Functions:
+    """``submission.<name>`` in the judge: the student's functions, called in the student process."""
+
+    def __init__(self, student: StudentProcess, wall_s):
+        self._student = student
+        self._log: list[str] = []
+        self._wall_s = wall_s
+
+    def __getattr__(self, name: str):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        if name != self._student.exercise:
+            raise NotImplementedError(name)
+        return RemoteFunction(self._student, name, self._log, self._wall_s)
