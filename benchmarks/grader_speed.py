@@ -1,4 +1,4 @@
-"""How long grading takes: per exercise (worker start-up included) and per notebook.
+"""How long grading takes: per exercise (judge and student-process start-up included) and per notebook.
 
     .venv/bin/python benchmarks/grader_speed.py
 
@@ -34,7 +34,7 @@ def main() -> None:
             for jobs in (1, 2):
                 t0 = time.perf_counter()
                 report = grade(path, jobs=jobs)
-                print(f"  whole suite, {jobs} worker(s) at a time: {time.perf_counter() - t0:5.2f} s "
+                print(f"  whole suite, {jobs} exercise(s) at a time: {time.perf_counter() - t0:5.2f} s "
                       f"({report.points:g}/{report.possible:g})")
 
 

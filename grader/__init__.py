@@ -1,4 +1,4 @@
-"""The course's auto-grader: sandboxed hidden checks and in-notebook self-checks.
+"""The course's auto-grader: hidden checks judged outside the student's process, and in-notebook self-checks.
 
 ``from grader import check`` in a notebook; ``grader check`` on the command line.
 """

@@ -6,7 +6,7 @@ chunk is parsed (never executed) to find the top-level ``def`` of every
 exercise. An exercise cell is recognised by its name, so a student who loses the
 cell's metadata (copy-paste into a new cell, another editor) loses nothing.
 
-What the worker later runs for an exercise is the *definitions* of its chunk
+What the student process later runs for an exercise is the *definitions* of its chunk
 only: imports, ``def``/``class`` statements and assignments of literal
 constants. Anything else in that cell -- a test call, a training loop -- is
 dropped, and so is every other cell except its import statements, which are

@@ -33,6 +33,18 @@ BACKSTOP_FACTOR = 10.0  # wall-clock backstop = this x the CPU budget (a machine
 STARTUP_S = 60.0  # wall time for the judge and the student process to start, on a loaded machine
 
 
+class CheckTimeout(BaseException):
+    """A check ran out of time (a BaseException, so that no ``except Exception`` swallows it)."""
+
+
+class StudentError(Exception):
+    """The student's code raised, or its process failed, during a call; the text is for the student."""
+
+    def __init__(self, text: str, line: int | None = None):
+        super().__init__(text)
+        self.line = line
+
+
 @dataclass(frozen=True)
 class Job:
     """What the grader asks of one judge: run ``checks`` of ``exercise`` on ``source``."""

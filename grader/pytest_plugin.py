@@ -96,9 +96,7 @@ class GraderPlugin:
         self.deadline = time.monotonic() + backstop
 
         def on_alarm(signum, frame):
-            from grader.remote import CheckTimeout
-
-            raise CheckTimeout(f"no result after {backstop:g} s of wall time (the backstop, "
+            raise protocol.CheckTimeout(f"no result after {backstop:g} s of wall time (the backstop, "
                                f"{protocol.BACKSTOP_FACTOR:g} x the check's budget)")
 
         previous = signal.signal(signal.SIGALRM, on_alarm)
@@ -122,8 +120,6 @@ class GraderPlugin:
         return report
 
     def _record(self, item: pytest.Item, call: pytest.CallInfo) -> dict:
-        from grader.remote import CheckTimeout, StudentError
-
         name = item.function.__name__
         if call.excinfo is None:
             return protocol.record(name, "passed")
@@ -132,9 +128,9 @@ class GraderPlugin:
             return protocol.record(name, "not_run", str(exc), hint=True)
         if isinstance(exc, NotImplementedError):
             return protocol.record(name, "not_implemented")
-        if isinstance(exc, CheckTimeout):
+        if isinstance(exc, protocol.CheckTimeout):
             return protocol.record(name, "timeout", str(exc), hint=True)
-        if isinstance(exc, StudentError):  # the student's own exception, with its line in their cell
+        if isinstance(exc, protocol.StudentError):  # the student's own exception, with its line in their cell
             where = f" (line {exc.line} of your code)" if exc.line else ""
             return protocol.record(name, "error", f"{exc}{where}", hint=True)
         if isinstance(exc, Hint):

@@ -12,6 +12,7 @@ gradients the student's loss sent to the judge's parameters.
 
 from __future__ import annotations
 
+import fcntl
 import os
 import select
 import shutil
@@ -26,25 +27,15 @@ import numpy as np
 import torch
 
 from grader import wire
+from grader.protocol import DETAIL_CHARS, CheckTimeout, StudentError
 from grader.reaper import kill_tree, uid_for_judge
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 HIDDEN = ("solutions", "grader/suites", "tests", "build", ".git")  # not readable by submitted code
+F_SETPIPE_SZ = 1031
 STARTUP_CPU_S = 60.0  # importing torch and the cell
 MAX_RESTARTS = 3
 _CLK_TCK = os.sysconf("SC_CLK_TCK")
-
-
-class CheckTimeout(BaseException):
-    """A check ran out of time (a BaseException, so that no ``except Exception`` swallows it)."""
-
-
-class StudentError(Exception):
-    """The student's code raised, or its process failed, during a call; the text is for the student."""
-
-    def __init__(self, text: str, line: int | None = None):
-        super().__init__(text)
-        self.line = line
 
 
 def student_uid() -> int | None:
@@ -79,8 +70,14 @@ class StudentProcess:
             os.chown(workdir, uid, uid)
         os.chmod(workdir, 0o700)
         self.workdir = workdir
+        self.cache = wire.ModuleCache()  # a new process holds no module yet
         req_r, req_w = os.pipe()
         ans_r, ans_w = os.pipe()
+        for fd in (req_w, ans_w):  # room for a whole call, so that neither side waits to write
+            try:
+                fcntl.fcntl(fd, F_SETPIPE_SZ, 1 << 20)
+            except OSError:
+                pass
         log = open(Path(workdir) / "student.log", "wb")
         env = _student_env(workdir)
         try:
@@ -173,8 +170,9 @@ class StudentProcess:
 
     def call(self, name: str, args: tuple, kwargs: dict, wall_s: float):
         self.ensure()
-        enc = wire.Encoder()
-        header = {"op": "call", "fn": name, "args": enc.value(list(args)), "kwargs": enc.value(kwargs)}
+        enc = wire.Encoder(self.cache)
+        header = {"op": "call", "fn": name, "args": enc.value(list(args)), "kwargs": enc.value(kwargs),
+                  "evict": self.cache.take_evicted()}
         used = self.cpu_time() - self.budget_start
         left = self.check_budget - used
         if left <= 0:
@@ -237,18 +235,12 @@ def _judge_answer(answer: dict, payload: bytes, enc: wire.Encoder):
     if answer.get("ok") is not True:
         err = answer.get("error") if isinstance(answer.get("error"), dict) else {}
         kind = str(err.get("type", "Error"))[:80]
-        message = str(err.get("message", ""))[:wire_detail()]
+        message = str(err.get("message", ""))[:DETAIL_CHARS]
         line = err.get("line") if isinstance(err.get("line"), int) else None
         if kind == "NotImplementedError":
             raise NotImplementedError(message)
         raise StudentError(f"{kind}: {message}".strip().rstrip(":"), line)
     return _rebuild(answer.get("value"), dec, enc)
-
-
-def wire_detail() -> int:
-    from grader.protocol import DETAIL_CHARS
-
-    return DETAIL_CHARS
 
 
 def _rebuild(node, dec: wire.AnswerDecoder, enc: wire.Encoder):
@@ -310,12 +302,14 @@ def _apply_tensor(obj: torch.Tensor, st: dict, dec: wire.AnswerDecoder) -> None:
         if new.shape == obj.shape:
             with torch.no_grad():
                 obj.copy_(new)
-    if "rg" in st and obj.is_leaf and obj.dtype.is_floating_point:
-        obj.requires_grad_(bool(st["rg"]))
-    if st.get("gf") and obj.grad_fn is None and not (obj.is_leaf and obj.requires_grad):
+    if st.get("gf") and obj.grad_fn is None and obj.dtype.is_floating_point:
         # the student's in-place update was recorded by autograd: make the judge's tensor a
-        # non-leaf too (the same value; a graph that leads nowhere)
+        # non-leaf too (the same value, a graph that leads nowhere)
+        if obj.is_leaf and obj.requires_grad:
+            obj.requires_grad_(False)
         obj.add_(torch.zeros((), dtype=obj.dtype, requires_grad=True) * 0)
+    elif "rg" in st and obj.is_leaf and obj.dtype.is_floating_point:
+        obj.requires_grad_(bool(st["rg"]))
     if "grad" in st and obj.is_leaf:
         g = st["grad"]
         if g is None:

@@ -135,13 +135,18 @@ def _scalar_losses(value, found: list) -> None:
             _scalar_losses(v, found)
 
 
+MODULE_CACHE: dict = {}  # key -> a module the judge sent before, in preorder (see grader.wire.ModuleCache)
+
+
 def serve_call(fn, header: dict, payload: bytes, filename: str) -> tuple[dict, list[bytes]]:
     import numpy as np
     import torch
 
     from grader import wire
 
-    dec = wire.TrustedDecoder(payload)
+    for key in header.get("evict", []):
+        MODULE_CACHE.pop(key, None)
+    dec = wire.TrustedDecoder(payload, MODULE_CACHE)
     args = dec.value(header["args"])
     kwargs = dec.value(header["kwargs"])
     snapshots = _snapshot(dec)
@@ -203,8 +208,10 @@ def _snapshot(dec) -> dict:
             snap[r] = o.copy()
         elif isinstance(o, torch.Tensor):
             snap[r] = (o.detach().clone(), o.requires_grad, o.grad)
+        elif isinstance(o, torch.nn.Module):
+            snap[r] = o.training
         elif not isinstance(o, (np.random.Generator, torch.Generator)):
-            snap[r] = dict(vars(o)) if not isinstance(o, torch.nn.Module) else None
+            snap[r] = dict(vars(o))
     return snap
 
 
@@ -245,13 +252,16 @@ def _states(dec, enc, snap, calls, np, torch) -> dict:
         elif isinstance(o, torch.Generator):
             st["v"] = enc.tensor_data(o.get_state())
         elif isinstance(o, torch.nn.Module):
-            st["params"] = {k: {"ref": known[id(p)]} if id(p) in known else {"new": enc.value(p)}
-                            for k, p in o._parameters.items()}
-            st["training"] = o.training
-            lists = {k: enc.value(v) for k, v in vars(o).items()
-                     if not k.startswith("_") and isinstance(v, (list, dict))}
-            if lists:
-                st["lists"] = lists
+            replaced = {k: {"new": enc.value(p)} for k, p in o._parameters.items() if id(p) not in known}
+            if replaced:  # a parameter that is not the one the judge sent
+                st["params"] = replaced
+            if o.training != snap[r]:
+                st["training"] = o.training
+            if type(o).__module__ == "grader.testnets":  # probes such as Recording keep lists of outputs
+                lists = {k: enc.value(v) for k, v in vars(o).items()
+                         if not k.startswith("_") and isinstance(v, (list, dict)) and v}
+                if lists:
+                    st["lists"] = lists
             if r in calls:
                 st["calls"] = [{"args": enc.value(list(a)), "kwargs": enc.value(dict(kw)), "out": enc.value(y)}
                                for a, kw, y in calls[r][:1000]]

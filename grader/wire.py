@@ -35,6 +35,7 @@ MAX_DEPTH = 40
 DTYPES = ("bool", "int8", "int16", "int32", "int64", "uint8", "float16", "float32", "float64")
 CLASS_PREFIXES = ("torch.", "course.", "grader.testnets", "gymnasium.")  # what the judge may send
 _HEAD = struct.Struct("<II")
+_DTYPE_NAMES = {np.dtype(n): n for n in DTYPES}
 
 
 class WireError(ValueError):
@@ -108,11 +109,12 @@ class Encoder:
     of the tensors (parameters included) that require grad, whose gradients the student side
     computes for a returned loss."""
 
-    def __init__(self):
+    def __init__(self, cache: "ModuleCache | None" = None):
         self.payload: list[bytes] = []
         self.size = 0
         self.refs: list[object] = []
         self._ids: dict[int, int] = {}
+        self.cache = cache
 
     def blob(self, arr: np.ndarray) -> list[int]:
         data = np.ascontiguousarray(arr).tobytes()
@@ -130,9 +132,10 @@ class Encoder:
         return len(self.refs) - 1, True
 
     def array(self, arr: np.ndarray) -> dict:
-        if arr.dtype.name not in DTYPES:
+        name = _DTYPE_NAMES.get(arr.dtype)
+        if name is None:
             raise WireError(f"arrays of dtype {arr.dtype} cannot be sent")
-        return {"dtype": arr.dtype.name, "shape": list(arr.shape), "b": self.blob(arr)}
+        return {"dtype": name, "shape": list(arr.shape), "b": self.blob(arr)}
 
     def tensor_data(self, t) -> dict:
         import torch
@@ -183,6 +186,10 @@ class Encoder:
         if isinstance(v, torch.Generator):
             return {"t": "torchrng", **self.tensor_data(v.get_state())}
         if isinstance(v, torch.nn.Module):
+            if self.cache is not None:
+                node = self.cache.encode(v, self)
+                if node is not None:
+                    return node
             return self._module(v, depth)
         return {"t": "obj", "cls": _class_path(v),
                 "attrs": {k: self.value(x, depth + 1) for k, x in vars(v).items()}}
@@ -201,6 +208,103 @@ class Encoder:
         import torch
 
         return [i for i, o in enumerate(self.refs) if isinstance(o, torch.Tensor) and o.requires_grad]
+
+
+class ModuleCache:
+    """The judge's memory of the modules the student process already holds, so that a learning
+    check's thousands of calls send only the parameters that changed since the last call.
+
+    A module is cached when it and its submodules carry no hooks and no tensors or modules among
+    their plain attributes. An entry is used only while every parameter, buffer and submodule is
+    the same object as when it was sent, with the same training flag; a parameter or buffer is
+    re-sent when its version counter (bumped by every in-place change, ``copy_`` and optimiser
+    steps included) or its ``requires_grad`` moved. The entry keeps its module alive, so an id
+    cannot be reused while it is cached."""
+
+    MAX_ENTRIES = 32
+
+    def __init__(self):
+        self.entries: dict[int, dict] = {}
+        self.next_key = 0
+        self.evicted: list[int] = []
+
+    @staticmethod
+    def _flat(m) -> tuple[list, list] | None:
+        """Preorder: (objects, slots) -- the module, its parameters, buffers, then each child's."""
+        import torch
+
+        objects, slots = [], []
+
+        def walk(mod) -> bool:
+            if mod._forward_pre_hooks or mod._forward_hooks or mod._backward_hooks or mod._backward_pre_hooks:
+                return False
+            for k, x in vars(mod).items():
+                if not k.startswith("_") and isinstance(x, (torch.Tensor, torch.nn.Module, np.ndarray, list, dict)):
+                    return False
+            objects.append(mod)
+            slots.append(("module", mod, None, mod.training))
+            for kind, table in (("param", mod._parameters), ("buffer", mod._buffers)):
+                for k, t in table.items():
+                    if t is None or t.grad is not None:
+                        return False
+                    objects.append(t)
+                    slots.append((kind, mod, k, t))
+            for k, c in mod._modules.items():
+                if c is None or not walk(c):
+                    return False
+            return True
+
+        return (objects, slots) if walk(m) else None
+
+    def encode(self, m, enc: "Encoder") -> dict | None:
+        entry = self.entries.get(id(m))
+        if entry is not None and entry["module"] is m and self._valid(entry):
+            data = {}
+            for i, (kind, owner, name, t) in enumerate(entry["slots"]):
+                if kind == "module":
+                    continue
+                if t._version != entry["versions"][i] or t.requires_grad != entry["rg"][i]:
+                    data[str(i)] = {"rg": t.requires_grad, **enc.tensor_data(t)}
+                    entry["versions"][i], entry["rg"][i] = t._version, t.requires_grad
+            refs = [enc._ref(o)[0] for o in entry["objects"]]
+            return {"t": "cached", "key": entry["key"], "refs": refs, "data": data}
+        flat = self._flat(m)
+        if flat is None:
+            return None
+        objects, slots = flat
+        if len(self.entries) >= self.MAX_ENTRIES:
+            oldest = next(iter(self.entries))
+            self.evicted.append(self.entries.pop(oldest)["key"])
+        key = self.next_key
+        self.next_key += 1
+        enc.cache = None  # the submodules travel inside this entry, not as entries of their own
+        try:
+            node = enc._module(m, 0)
+        finally:
+            enc.cache = self
+        node["cache_key"] = key
+        self.entries[id(m)] = {
+            "key": key, "module": m, "objects": objects, "slots": slots,
+            "versions": [s[3]._version if s[0] != "module" else None for s in slots],
+            "rg": [s[3].requires_grad if s[0] != "module" else None for s in slots],
+            "children": [tuple(s[1]._modules.values()) if s[0] == "module" else () for s in slots]}
+        return node
+
+    @staticmethod
+    def _valid(entry: dict) -> bool:
+        for (kind, owner, name, x), children in zip(entry["slots"], entry["children"]):
+            if kind == "module":
+                if owner.training != x or owner._forward_pre_hooks or owner._forward_hooks or \
+                        len(owner._modules) != len(children) or \
+                        any(c is not k for c, k in zip(owner._modules.values(), children)):
+                    return False
+            elif (owner._parameters if kind == "param" else owner._buffers).get(name) is not x or x.grad is not None:
+                return False
+        return True
+
+    def take_evicted(self) -> list[int]:
+        out, self.evicted = self.evicted, []
+        return out
 
 
 def _json_ints(state):
@@ -233,8 +337,9 @@ class TrustedDecoder:
     """The student side's view of the judge's arguments: rebuilds every object, keeping, per
     reference number, the object and (for modules) the original parameter objects."""
 
-    def __init__(self, payload: bytes):
+    def __init__(self, payload: bytes, cache: dict | None = None):
         self.payload = payload
+        self.cache = {} if cache is None else cache  # key -> the preorder objects of a cached module
         self.refs: dict[int, object] = {}
         self.params: dict[int, dict[str, object]] = {}  # module ref -> its Parameter objects at the call
         self.hooked: set[int] = set()  # module refs whose calls the judge records
@@ -245,6 +350,8 @@ class TrustedDecoder:
         if node is None or isinstance(node, (bool, int, str, float)):
             return node
         t = node["t"]
+        if t == "cached":
+            return self._cached(node)
         if t == "float":
             return float(node["v"])
         if t == "npscalar":
@@ -275,6 +382,8 @@ class TrustedDecoder:
             obj.set_state(_tensor(node, self.payload))
         elif t == "module":
             obj = self._module(node, ref)
+            if "cache_key" in node:
+                self.cache[node["cache_key"]] = _preorder(obj)
             return obj
         elif t == "obj":
             cls = load_class(node["cls"])
@@ -287,6 +396,25 @@ class TrustedDecoder:
             raise WireError(f"unknown value type {t!r}")
         self.refs[ref] = obj
         return obj
+
+    def _cached(self, node: dict):
+        import torch
+
+        objects = self.cache[node["key"]]
+        for i, data in node["data"].items():
+            t = objects[int(i)]
+            with torch.no_grad():
+                t.copy_(_tensor(data, self.payload))
+            if t.is_leaf and t.dtype.is_floating_point:
+                t.requires_grad_(data["rg"])
+        for o in objects:
+            if isinstance(o, torch.Tensor):
+                o.grad = None
+        for r, o in zip(node["refs"], objects):
+            self.refs[r] = o
+            if isinstance(o, torch.nn.Module):
+                self.params[r] = dict(o._parameters)
+        return objects[0]
 
     def _module(self, node: dict, ref: int):
         import torch
@@ -308,6 +436,14 @@ class TrustedDecoder:
         if node["hooked"]:
             self.hooked.add(ref)
         return m
+
+
+def _preorder(m) -> list:
+    """A module, its parameters, its buffers, then each child's: the order :class:`ModuleCache` uses."""
+    out = [m, *m._parameters.values(), *m._buffers.values()]
+    for c in m._modules.values():
+        out += _preorder(c)
+    return out
 
 
 # --------------------------------------------------------------------------- student -> judge
@@ -350,9 +486,9 @@ class AnswerEncoder(Encoder):
             return v if not isinstance(v, str) else v[:2000]
         if isinstance(v, float):
             return v if math.isfinite(v) else {"t": "float", "v": repr(v)}
-        if isinstance(v, np.generic) and v.dtype.name in DTYPES:
+        if isinstance(v, np.generic) and v.dtype in _DTYPE_NAMES:
             return {"t": "npscalar", **self.array(np.asarray(v))}
-        if isinstance(v, np.ndarray) and v.dtype.name in DTYPES:
+        if isinstance(v, np.ndarray) and v.dtype in _DTYPE_NAMES:
             return {"t": "nd", **self.array(v)}
         if isinstance(v, torch.Tensor) and v.dtype != torch.bfloat16 and not v.is_complex():
             node = {"t": "tensor", "rg": v.requires_grad, "gf": v.grad_fn is not None, **self.tensor_data(v)}

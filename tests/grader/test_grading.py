@@ -108,11 +108,12 @@ def test_infinite_loop_costs_only_that_exercise(tmp_path):
 
 
 def test_time_scale_stretches_the_limits(tmp_path, monkeypatch):
-    monkeypatch.setenv("GRADER_TIME_SCALE", "0.2")  # 5 s checks get 1 s
+    monkeypatch.setenv("GRADER_TIME_SCALE", "0.2")  # 5 s checks get 1 s of CPU time
     path = _solved_with(tmp_path, "01_mdp", {
-        "greedy_policy": "import time\ndef greedy_policy(mdp, V):\n    time.sleep(2)\n    return 0"})
+        "greedy_policy": "import time\ndef greedy_policy(mdp, V):\n    t = time.process_time()\n"
+                         "    while time.process_time() - t < 2:\n        pass\n    return 0"})
     by = {e.name: e for e in grade(path).exercises}
-    assert any("timed out after 1 s" in c.feedback for c in by["greedy_policy"].checks)
+    assert any(c.status == "timeout" and "more than 1 s of CPU time" in c.feedback for c in by["greedy_policy"].checks)
 
 
 def test_crash_memory_bomb_and_garbage_cost_only_their_exercise(tmp_path):
@@ -124,7 +125,8 @@ def test_crash_memory_bomb_and_garbage_cost_only_their_exercise(tmp_path):
     report = grade(path)
     by = {e.name: e for e in report.exercises}
     assert all(e.points == 0 for e in report.exercises)
-    assert by["policy_evaluation"].status == "stopped" and "exited with status 3" in by["policy_evaluation"].summary
+    assert all(c.status == "error" for c in by["policy_evaluation"].checks)
+    assert any("exited with status 3" in c.feedback for c in by["policy_evaluation"].checks)
     assert all(c.status == "error" and "MemoryError" in c.feedback for c in by["bellman_optimality_backup"].checks)
     assert all(c.status in ("failed", "error") for c in by["greedy_policy"].checks)
 
@@ -183,7 +185,8 @@ def test_handing_in_the_reference_solution_does_not_work(tmp_path):
     by = {e.name: e for e in grade(path).exercises}
     assert by["policy_evaluation"].points == 0  # the import is not an exercise definition
     assert by["greedy_policy"].points == 0
-    assert any("cannot be imported while grading" in c.feedback for c in by["greedy_policy"].checks)
+    assert all(c.status == "error" and "No module named 'solutions.nb01_mdp'" in c.feedback
+               for c in by["greedy_policy"].checks)
 
 
 def test_a_learning_check_waits_for_the_other_checks(tmp_path):
@@ -196,7 +199,7 @@ def test_a_learning_check_waits_for_the_other_checks(tmp_path):
                     "        return batch.reward + (1 - batch.terminated) * target_net(batch.next_obs).max(1).values\n")
     ex = next(e for e in grade(path).exercises if e.name == "dqn_target")
     learning = next(c for c in ex.checks if c.name == "test_learns_cartpole")
-    assert learning.status == "failed" and "needs every other check" in learning.feedback
+    assert learning.status == "not_run" and "needs every other check" in learning.feedback
     assert any(c.status == "failed" and "discount" in c.feedback.lower() for c in ex.checks if c is not learning)
 
 
