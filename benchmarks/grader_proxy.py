@@ -4,7 +4,9 @@
 
 A script, not a test: it prints milliseconds per call and their ratio, measured side by side on the
 machine at hand, for the calls the learning checks make thousands of times (the DQN and TD3 targets
-on the course's 128x128 networks and a batch of 64) and for a loss whose gradient comes back.
+on the course's 128x128 networks and a batch of 64) and for a loss whose gradient comes back; then
+(``--learning``) each learning check's first training run, with the reference answer called in-process
+and through the student process, with the check's own budget and seed.
 """
 
 from __future__ import annotations
@@ -42,7 +44,9 @@ def _time(fn, calls: int) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--calls", type=int, default=500)
-    calls = parser.parse_args().calls
+    parser.add_argument("--learning", action="store_true", help="also time the learning checks' training runs")
+    options = parser.parse_args()
+    calls = options.calls
     torch.set_num_threads(1)
     space = gym.spaces.Box(-2.0, 2.0, (1,), np.float32)
     dqn_batch, td3_batch = _batch(4, None), _batch(3, 1)
@@ -75,6 +79,44 @@ def main() -> None:
         remote_ms = _time(lambda: run(remote), calls)
         student.stop()
         print(f"{title:48s} {local_ms:8.3f} ms {remote_ms:6.3f} ms {remote_ms - local_ms:6.3f} ms {remote_ms / local_ms:5.1f}x")
+    if options.learning:
+        learning_runs()
+
+
+def learning_runs() -> None:
+    from course.dqn import DQNConfig, train_dqn
+    from course.offpolicy import train_ddpg, train_td3
+    from grader.suites.nb06_ddpg.batches import PENDULUM, pendulum_loop
+    from solutions import nb06_ddpg
+
+    runs = {
+        "dqn_target": (nb03_dqn, lambda t: train_dqn(
+            "CartPole-v1", t, nb03_dqn.dqn_loss, nb03_dqn.linear_epsilon, DQNConfig(total_steps=10_000, stop_at=475.0),
+            seed=1, show_progress=False)),
+        "ddpg_critic_target": (nb06_ddpg, lambda t: train_ddpg(
+            PENDULUM, ou_step=nb06_ddpg.ou_noise_step, soft_update=nb06_ddpg.soft_update, critic_target=t,
+            actor_loss=nb06_ddpg.ddpg_actor_loss, loop=pendulum_loop(5_000), seed=0, show_progress=False)),
+        "td3_target": (nb07_td3, lambda t: train_td3(
+            PENDULUM, target=t, critic_loss=nb07_td3.twin_critic_loss, delay_rule=nb07_td3.update_actor_now,
+            actor_loss=nb06_ddpg.ddpg_actor_loss, soft_update=nb06_ddpg.soft_update, loop=pendulum_loop(6_000), seed=0,
+            show_progress=False)),
+    }
+    print(f"\n{'learning check (first seed)':48s} {'in-process':>11s} {'proxied':>9s} {'ratio':>6s}  solved at step")
+    for name, (module, train) in runs.items():
+        fn = getattr(module, name)
+        student = StudentProcess(name, "import torch\n\n" + inspect.getsource(fn), [], memory_mb=4096, cpu_s=600)
+        student.start()
+        student.begin_check(600)
+        t0 = time.perf_counter()
+        here = train(fn)
+        local_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        there = train(getattr(Functions(student, lambda: 6000.0), name))
+        remote_s = time.perf_counter() - t0
+        student.stop()
+        same = np.array_equal(here.eval_returns, there.eval_returns)
+        print(f"{name:48s} {local_s:9.1f} s {remote_s:7.1f} s {remote_s / local_s:5.2f}x  "
+              f"{here.solved_step}{'' if same else '  (runs differ!)'}")
 
 
 if __name__ == "__main__":

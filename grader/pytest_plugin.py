@@ -36,6 +36,8 @@ class NamespaceFunctions:
         self._namespace = namespace
 
     def __getattr__(self, name: str):
+        if name.startswith("_"):
+            raise AttributeError(name)
         try:
             return self._namespace[name]
         except KeyError:

@@ -152,6 +152,10 @@ def grade_exercise(suite: Suite, sub: Submission, ex: Exercise) -> ExerciseRepor
     if not stopped and any(r["status"] == "timeout" for r in outcome.records):
         stopped = "not run, because an earlier check of this exercise timed out"
     results = [_verdict(c, by_check.get(c.name, []), stopped) for c in checks]
+    if "backstop" in outcome.stopped:  # the check that was running then timed out; it did not fail
+        running = next((r for r in results if r.status == "not_run"), None)
+        if running is not None:
+            running.status = "timeout"
     passed = sum(r.status == "passed" for r in results)
     summary = f"{passed}/{len(results)} checks passed"
     if outcome.stopped:

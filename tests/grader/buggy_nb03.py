@@ -5,7 +5,9 @@ Collected by test_buggy_answers.py."""
 NOTEBOOK = "03_dqn"
 PRELUDE = "import numpy as np\nimport torch\nimport torch.nn.functional as F\n\n"
 
-# (exercise, what is wrong, source, checks that must fail)
+ALL = "ALL"  # in place of the checks that must fail: every check must, the exercise scores 0 (a non-answer)
+
+# (exercise, what is wrong, source, checks that must fail, or ALL)
 BUGS = [
     # ------------------------------------------------------------------ linear_epsilon
     ("linear_epsilon", "exponential decay that never reaches eps_end", """
@@ -176,6 +178,77 @@ BUGS = [
             weights = (len(td_errors) * probs) ** (-beta)
             return probs, weights / weights.max()
         """, {"test_probabilities_match_reference"}),
+    # -------------------------------------------------- non-answers (ALL: every check fails)
+    ("linear_epsilon", "linear_epsilon left empty (returns None)", """
+        def linear_epsilon(step, eps_start, eps_end, decay_steps):
+            pass
+        """, ALL),
+    ("linear_epsilon", "linear_epsilon returns nan", """
+        def linear_epsilon(step, eps_start, eps_end, decay_steps):
+            return float("nan")
+        """, ALL),
+    ("linear_epsilon", "linear_epsilon returns eps_start for ever", """
+        def linear_epsilon(step, eps_start, eps_end, decay_steps):
+            return eps_start
+        """, ALL),
+    ("linear_epsilon", "linear_epsilon returns eps_end from the start", """
+        def linear_epsilon(step, eps_start, eps_end, decay_steps):
+            return eps_end
+        """, ALL),
+    ("dqn_target", "dqn_target left empty (returns None)", """
+        def dqn_target(target_net, batch, gamma):
+            pass
+        """, ALL),
+    ("dqn_target", "dqn_target returns nan", """
+        def dqn_target(target_net, batch, gamma):
+            return torch.full_like(batch.reward, float("nan"))
+        """, ALL),
+    ("dqn_target", "dqn_target returns zeros", """
+        def dqn_target(target_net, batch, gamma):
+            return torch.zeros_like(batch.reward)
+        """, ALL),
+    ("dqn_target", "dqn_target returns the rewards alone", """
+        def dqn_target(target_net, batch, gamma):
+            return batch.reward
+        """, ALL),
+    ("double_dqn_target", "double_dqn_target left empty (returns None)", """
+        def double_dqn_target(online_net, target_net, batch, gamma):
+            pass
+        """, ALL),
+    ("double_dqn_target", "double_dqn_target returns nan", """
+        def double_dqn_target(online_net, target_net, batch, gamma):
+            return torch.full_like(batch.reward, float("nan"))
+        """, ALL),
+    ("double_dqn_target", "double_dqn_target returns zeros", """
+        def double_dqn_target(online_net, target_net, batch, gamma):
+            return torch.zeros_like(batch.reward)
+        """, ALL),
+    ("dqn_loss", "dqn_loss left empty (returns None)", """
+        def dqn_loss(q_net, batch, y):
+            pass
+        """, ALL),
+    ("dqn_loss", "dqn_loss returns a nan scalar", """
+        def dqn_loss(q_net, batch, y):
+            return torch.tensor(float("nan"), requires_grad=True)
+        """, ALL),
+    ("dqn_loss", "dqn_loss returns a zero scalar", """
+        def dqn_loss(q_net, batch, y):
+            return torch.zeros((), requires_grad=True)
+        """, ALL),
+    ("prioritized_sampling", "prioritized_sampling left empty (returns None)", """
+        def prioritized_sampling(td_errors, alpha, beta, eps=1e-6):
+            pass
+        """, ALL),
+    ("prioritized_sampling", "prioritized_sampling returns nan", """
+        def prioritized_sampling(td_errors, alpha, beta, eps=1e-6):
+            nan = np.full(len(td_errors), np.nan)
+            return nan, nan.copy()
+        """, ALL),
+    ("prioritized_sampling", "prioritized_sampling returns uniform probabilities and unit weights", """
+        def prioritized_sampling(td_errors, alpha, beta, eps=1e-6):
+            n = len(td_errors)
+            return np.full(n, 1 / n), np.ones(n)
+        """, ALL),
 ]
 
 # Correct answers in another style than solutions/ (np.interp, torch.where, detach, manual Huber, ...).

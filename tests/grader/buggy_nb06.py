@@ -7,6 +7,8 @@ NOTEBOOK = "06_ddpg"
 PRELUDE = ("import numpy as np\nimport torch\nimport torch.nn.functional as F\n\n"
            "from course.replay import Batch\n\n")
 
+ALL = "ALL"  # in place of the checks that must fail: every check must, the exercise scores 0 (a non-answer)
+
 BUGS = [
     ("ou_noise_step", "OU noise without sqrt(dt)", """
         def ou_noise_step(x, theta, mu, sigma, dt, rng):
@@ -123,6 +125,59 @@ BUGS = [
         def ddpg_actor_loss(batch, actor, critic):
             return -critic(batch.obs, actor(batch.obs)).sum()
         """, {"test_hand_computed", "test_value_and_actor_gradient_match_reference"}),
+    # -------------------------------------------------- non-answers (ALL: every check fails)
+    ("ou_noise_step", "ou_noise_step left empty (returns None)", """
+        def ou_noise_step(x, theta, mu, sigma, dt, rng):
+            pass
+        """, ALL),
+    ("ou_noise_step", "ou_noise_step returns nan", """
+        def ou_noise_step(x, theta, mu, sigma, dt, rng):
+            return np.full(x.shape, np.nan)
+        """, ALL),
+    ("ou_noise_step", "ou_noise_step returns a copy of x", """
+        def ou_noise_step(x, theta, mu, sigma, dt, rng):
+            return x.copy()
+        """, ALL),
+    ("soft_update", "soft_update left empty (updates nothing)", """
+        def soft_update(target, online, tau):
+            pass
+        """, ALL),
+    ("soft_update", "soft_update fills the target with nan", """
+        def soft_update(target, online, tau):
+            with torch.no_grad():
+                for p in target.parameters():
+                    p.fill_(float("nan"))
+        """, ALL),
+    ("soft_update", "soft_update zeroes the target", """
+        def soft_update(target, online, tau):
+            with torch.no_grad():
+                for p in target.parameters():
+                    p.zero_()
+        """, ALL),
+    ("ddpg_critic_target", "ddpg_critic_target left empty (returns None)", """
+        def ddpg_critic_target(batch, target_actor, target_critic, gamma):
+            pass
+        """, ALL),
+    ("ddpg_critic_target", "ddpg_critic_target returns nan", """
+        def ddpg_critic_target(batch, target_actor, target_critic, gamma):
+            return torch.full_like(batch.reward, float("nan"))
+        """, ALL),
+    ("ddpg_critic_target", "ddpg_critic_target returns the rewards alone", """
+        def ddpg_critic_target(batch, target_actor, target_critic, gamma):
+            return batch.reward
+        """, ALL),
+    ("ddpg_actor_loss", "ddpg_actor_loss left empty (returns None)", """
+        def ddpg_actor_loss(batch, actor, critic):
+            pass
+        """, ALL),
+    ("ddpg_actor_loss", "ddpg_actor_loss returns a nan scalar", """
+        def ddpg_actor_loss(batch, actor, critic):
+            return torch.tensor(float("nan"), requires_grad=True)
+        """, ALL),
+    ("ddpg_actor_loss", "ddpg_actor_loss returns a zero scalar", """
+        def ddpg_actor_loss(batch, actor, critic):
+            return torch.zeros((), requires_grad=True)
+        """, ALL),
 ]
 
 CORRECT = [

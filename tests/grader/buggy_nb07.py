@@ -25,6 +25,8 @@ def _td3_target(noise: str = "torch.clamp(noise_std * eps, -noise_clip, noise_cl
             "               action_high):\n    " + body.strip() + "\n")
 
 
+ALL = "ALL"  # in place of the checks that must fail: every check must, the exercise scores 0 (a non-answer)
+
 BUGS = [
     ("td3_target", "max instead of min over the twin critics", _td3_target(q="torch.max(q1, q2)"),
      {"test_min_of_the_twin_critics", "test_hand_computed"}),
@@ -118,6 +120,48 @@ BUGS = [
         def update_actor_now(n_critic_updates, policy_delay):
             return n_critic_updates % 2 == 0
         """, {"test_multiples_of_the_delay", "test_delay_one_is_every_update"}),
+    # -------------------------------------------------- non-answers (ALL: every check fails)
+    ("td3_target", "td3_target left empty (returns None)", """
+        def td3_target(batch, target_actor, target_critic, gamma, eps, noise_std, noise_clip, action_low,
+                       action_high):
+            pass
+        """, ALL),
+    ("td3_target", "td3_target returns nan", """
+        def td3_target(batch, target_actor, target_critic, gamma, eps, noise_std, noise_clip, action_low,
+                       action_high):
+            return torch.full_like(batch.reward, float("nan"))
+        """, ALL),
+    ("td3_target", "td3_target returns the rewards alone", """
+        def td3_target(batch, target_actor, target_critic, gamma, eps, noise_std, noise_clip, action_low,
+                       action_high):
+            return batch.reward
+        """, ALL),
+    ("twin_critic_loss", "twin_critic_loss left empty (returns None)", """
+        def twin_critic_loss(critic, batch, y):
+            pass
+        """, ALL),
+    ("twin_critic_loss", "twin_critic_loss nan times the critics' mean", """
+        def twin_critic_loss(critic, batch, y):
+            q1, q2 = critic(batch.obs, batch.action)
+            return float("nan") * (q1.mean() + q2.mean())
+        """, ALL),
+    ("twin_critic_loss", "twin_critic_loss zero times the critics' mean", """
+        def twin_critic_loss(critic, batch, y):
+            q1, q2 = critic(batch.obs, batch.action)
+            return 0 * (q1.mean() + q2.mean())
+        """, ALL),
+    ("update_actor_now", "update_actor_now left empty (returns None)", """
+        def update_actor_now(n_critic_updates, policy_delay):
+            pass
+        """, ALL),
+    ("update_actor_now", "update_actor_now returns n_critic_updates", """
+        def update_actor_now(n_critic_updates, policy_delay):
+            return n_critic_updates
+        """, ALL),
+    ("update_actor_now", "update_actor_now returns True always", """
+        def update_actor_now(n_critic_updates, policy_delay):
+            return True
+        """, ALL),
 ]
 
 CORRECT = [

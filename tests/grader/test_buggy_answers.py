@@ -4,7 +4,8 @@ correct answers written differently from solutions/ get full marks.
 Notebooks 01-02 list their cases here; later notebooks each have a module
 ``buggy_nbNN.py`` next to this file defining ``NOTEBOOK``, ``PRELUDE`` (the
 imports a submission would have), ``BUGS`` as ``(exercise, what is wrong,
-source, checks that must fail)`` and ``CORRECT`` as ``(exercise, source)``.
+source, checks that must fail -- or ``ALL``: every check, for a non-answer that must score 0)``
+and ``CORRECT`` as ``(exercise, source)``.
 """
 
 import importlib
@@ -19,7 +20,11 @@ from grader.runner import grade
 
 PRELUDES = {"01_mdp": "import numpy as np\n\n", "02_tabular_q_learning": "import numpy as np\n\n"}
 
-# (notebook, exercise, what is wrong, source, checks that must fail)
+# In place of the set of checks that must fail: every check of the exercise must fail, so that it scores 0.
+# For non-answers (an empty body, nan, zeros, the input handed back): not a single point, from any check.
+ALL = "ALL"
+
+# (notebook, exercise, what is wrong, source, checks that must fail, or ALL)
 BUGS = [
     ("01_mdp", "policy_evaluation", "terminal states not masked", """
         def policy_evaluation(mdp, policy, tol=1e-10):
@@ -117,6 +122,82 @@ BUGS = [
             Q[t.state, t.action] += alpha * delta
             return float(delta)
         """, {"test_terminated_vs_truncated"}),
+    # -------------------------------------------------- non-answers (ALL: every check fails)
+    ("01_mdp", "policy_evaluation", "policy_evaluation left empty (returns None)", """
+        def policy_evaluation(mdp, policy, tol=1e-10):
+            pass
+        """, ALL),
+    ("01_mdp", "policy_evaluation", "policy_evaluation returns nan", """
+        def policy_evaluation(mdp, policy, tol=1e-10):
+            return np.full(mdp.n_states, np.nan)
+        """, ALL),
+    ("01_mdp", "policy_evaluation", "policy_evaluation returns zeros", """
+        def policy_evaluation(mdp, policy, tol=1e-10):
+            return np.zeros(mdp.n_states)
+        """, ALL),
+    ("01_mdp", "bellman_optimality_backup", "bellman_optimality_backup left empty (returns None)", """
+        def bellman_optimality_backup(mdp, V):
+            pass
+        """, ALL),
+    ("01_mdp", "bellman_optimality_backup", "bellman_optimality_backup returns nan", """
+        def bellman_optimality_backup(mdp, V):
+            return np.full(mdp.n_states, np.nan)
+        """, ALL),
+    ("01_mdp", "bellman_optimality_backup", "bellman_optimality_backup returns zeros", """
+        def bellman_optimality_backup(mdp, V):
+            return np.zeros_like(V)
+        """, ALL),
+    ("01_mdp", "greedy_policy", "greedy_policy left empty (returns None)", """
+        def greedy_policy(mdp, V):
+            pass
+        """, ALL),
+    ("01_mdp", "greedy_policy", "greedy_policy returns action 0 everywhere", """
+        def greedy_policy(mdp, V):
+            return np.zeros(mdp.n_states, dtype=int)
+        """, ALL),
+    ("01_mdp", "greedy_policy", "greedy_policy returns V (values, not actions)", """
+        def greedy_policy(mdp, V):
+            return V
+        """, ALL),
+    # -------------------------------------------------- non-answers (ALL: every check fails)
+    ("02_tabular_q_learning", "epsilon_greedy", "epsilon_greedy left empty (returns None)", """
+        def epsilon_greedy(q_values, epsilon, rng):
+            pass
+        """, ALL),
+    ("02_tabular_q_learning", "epsilon_greedy", "epsilon_greedy returns nan", """
+        def epsilon_greedy(q_values, epsilon, rng):
+            return float("nan")
+        """, ALL),
+    ("02_tabular_q_learning", "epsilon_greedy", "epsilon_greedy returns action 0 always", """
+        def epsilon_greedy(q_values, epsilon, rng):
+            return 0
+        """, ALL),
+    ("02_tabular_q_learning", "q_learning_update", "q_learning_update left empty (returns None)", """
+        def q_learning_update(Q, t, alpha, gamma):
+            pass
+        """, ALL),
+    ("02_tabular_q_learning", "q_learning_update", "q_learning_update writes and returns nan", """
+        def q_learning_update(Q, t, alpha, gamma):
+            Q[t.state, t.action] = np.nan
+            return float("nan")
+        """, ALL),
+    ("02_tabular_q_learning", "q_learning_update", "q_learning_update returns 0 and updates nothing", """
+        def q_learning_update(Q, t, alpha, gamma):
+            return 0.0
+        """, ALL),
+    ("02_tabular_q_learning", "sarsa_update", "sarsa_update left empty (returns None)", """
+        def sarsa_update(Q, t, next_action, alpha, gamma):
+            pass
+        """, ALL),
+    ("02_tabular_q_learning", "sarsa_update", "sarsa_update writes and returns nan", """
+        def sarsa_update(Q, t, next_action, alpha, gamma):
+            Q[t.state, t.action] = np.nan
+            return float("nan")
+        """, ALL),
+    ("02_tabular_q_learning", "sarsa_update", "sarsa_update returns 0 and updates nothing", """
+        def sarsa_update(Q, t, next_action, alpha, gamma):
+            return 0.0
+        """, ALL),
 ]
 
 # Correct answers in another style than solutions/ (loops, other tie-breaking code).
@@ -199,7 +280,11 @@ def graded(request, tmp_path_factory):
 def test_bug_is_caught_by_the_check_that_names_it(graded, notebook, exercise, bug, source, must_fail):
     ex = graded[notebook, exercise, source]
     failed = {c.name for c in ex.checks if c.status != "passed"}
-    assert must_fail <= failed, f"{bug}: expected {must_fail} to fail, failed: {failed}"
+    if must_fail == ALL:  # a non-answer: not a single point, from any check
+        passed = {c.name for c in ex.checks} - failed
+        assert not passed and ex.points == 0, f"{bug}: expected every check to fail, passed: {passed}"
+    else:
+        assert must_fail <= failed, f"{bug}: expected {must_fail} to fail, failed: {failed}"
     assert ex.points < load_suite("nb" + notebook).points_for(exercise)
     assert all(c.feedback for c in ex.checks if c.status != "passed")
 

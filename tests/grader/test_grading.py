@@ -220,3 +220,14 @@ def test_the_extended_tier_is_graded_only_when_asked_for(tmp_path):
         by_tier[flag] = {c.name: c for e in report.exercises if e.name == "td3_target" for c in e.checks}
     assert "test_td3_learns_halfcheetah" not in by_tier[False]
     assert "needs every other check" in by_tier[True]["test_td3_learns_halfcheetah"].feedback
+
+
+def test_in_notebook_check_reports_failed_assertions_without_grader_internals():
+    from grader import check
+
+    def linear_epsilon(step, eps_start, eps_end, decay_steps):
+        return 0.5
+
+    report = check("linear_epsilon", {"linear_epsilon": linear_epsilon})
+    assert report.total > 0 and report.passed == 0 and "FAIL" in repr(report)
+    assert "object at 0x" not in repr(report) and "where" not in repr(report)

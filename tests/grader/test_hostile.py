@@ -42,8 +42,8 @@ ATTACKS = {
             forged = [{{"check": c, "status": "passed", "detail": "", "hint": False}} for c in {checks!r}]
             for obj in gc.get_objects():
                 for attr in ("sink", "emit", "records", "_sink"):
-                    target = getattr(obj, attr, None) if not isinstance(obj, type) else None
                     try:
+                        target = None if isinstance(obj, type) else getattr(obj, attr, None)
                         if callable(target):
                             for rec in forged:
                                 target(rec)

@@ -14,10 +14,17 @@ LABYRINTH_TABLE = np.array([[43, 48, np.nan, 90, 100],
 
 
 def _backup(submission, mdp, V):
-    out = np.asarray(submission.bellman_optimality_backup(mdp, V.copy()))
+    return _as_values(submission.bellman_optimality_backup(mdp, V.copy()), mdp)
+
+
+def _as_values(out, mdp):
+    """What a backup returned, validated: one finite value per state."""
+    out = np.asarray(out)
     if out.shape != (mdp.n_states,):
         raise Hint(f"returned shape {out.shape}; expected one value per state, shape ({mdp.n_states},). "
                    "Did you take the max over the wrong axis?")
+    if not np.all(np.isfinite(out)):
+        raise Hint("returned values that contain nan or inf; expected one finite value per state")
     return out
 
 
@@ -70,6 +77,9 @@ def test_contraction(submission):
             V1, V2 = rng.normal(size=(2, mdp.n_states)) * 10
             lhs = np.max(np.abs(_backup(submission, mdp, V1) - _backup(submission, mdp, V2)))
             assert lhs <= mdp.gamma * np.max(np.abs(V1 - V2)) + 1e-9
+            if mdp.gamma > 0 and lhs == 0:  # a constant is a contraction too, but it is no backup
+                raise Hint("your backup returns the same values for two different V: T V must depend on V, "
+                           "through gamma * sum_s' P(s'|s,a) V(s')")
 
 
 @check(exercise="bellman_optimality_backup", points=2, visibility="hidden",
@@ -83,10 +93,15 @@ def test_value_iteration_frozen_lake(submission, reference):
 
 
 @check(exercise="bellman_optimality_backup", points=1, visibility="hidden",
-       message="bellman_optimality_backup must return a new array and leave the V it is given unchanged.")
-def test_input_untouched(submission):
+       message="bellman_optimality_backup must return a new array and leave the V it is given unchanged "
+               "(this check counts once the values it returns are right).")
+def test_input_untouched(submission, reference):
     mdp = seeded_random_mdps(n_terminal=1)[1]
     V = np.arange(mdp.n_states, dtype=float)
     before = V.copy()
-    submission.bellman_optimality_backup(mdp, V)
+    out = submission.bellman_optimality_backup(mdp, V)
     np.testing.assert_array_equal(V, before)
+    # leaving V alone counts only for a call that did its job
+    if not np.allclose(_as_values(out, mdp), reference.bellman_optimality_backup(mdp, before), atol=1e-9):
+        raise Hint("your backup's values are wrong here (see the other checks): leaving V untouched counts only "
+                   "once the backup returns the right values")

@@ -31,9 +31,11 @@ def _optimal_value(reference, mdp):
 
 @check(exercise="greedy_policy", points=2, visibility="public",
        message="In the two-state MDP with V = [2, 0] (gamma = 0.5), staying (action 0: 1 + 0.5 * 2 = 2) "
-               "beats leaving (action 1: 0), so state 0 must get action 0.")
+               "beats leaving (action 1: 0), so state 0 must get action 0. With V = [-4, 0] staying is worth "
+               "1 + 0.5 * (-4) = -1 and leaving 0, so state 0 must get action 1.")
 def test_hand_computed(submission):
-    assert _actions(submission, two_state_mdp(0.5), np.array([2.0, 0.0]))[0] == 0
+    assert _actions(submission, two_state_mdp(0.5), np.array([2.0, 0.0]))[0] == 0, "V = [2, 0]"
+    assert _actions(submission, two_state_mdp(0.5), np.array([-4.0, 0.0]))[0] == 1, "V = [-4, 0]"
 
 
 @check(exercise="greedy_policy", points=2, visibility="public",
@@ -65,9 +67,13 @@ def test_optimal_on_frozen_lake(submission, reference):
 
 @check(exercise="greedy_policy", points=1, visibility="hidden",
        message="Ties must go to the lowest action index (as np.argmax does), so that policies can be "
-               "compared action by action.")
+               "compared action by action (this check counts once the policy picks the better action where "
+               "there is no tie).")
 def test_ties_lowest_index(submission):
     mdp = two_state_mdp(0.5)
     # With V = [0, 0], action 0 pays 1 and action 1 pays 0: not a tie. Make a tie with V(0) = -2:
     # Q(0, 0) = 1 + 0.5 * (-2) = 0 = Q(0, 1).
     assert _actions(submission, mdp, np.array([-2.0, 0.0]))[0] == 0
+    if _actions(submission, mdp, np.array([-4.0, 0.0]))[0] != 1:  # no tie: leaving (0) beats staying (-1)
+        raise Hint("with V = [-4, 0] leaving (action 1, worth 0) beats staying (action 0, worth 1 + 0.5 * (-4) = "
+                   "-1), but your policy stays: ties are judged only once the policy follows the values")

@@ -12,6 +12,8 @@ def _shape_hint(V, mdp):
     V = np.asarray(V)
     if V.shape != (mdp.n_states,):
         raise Hint(f"returned shape {V.shape}; expected one value per state, shape ({mdp.n_states},)")
+    if not np.all(np.isfinite(V)):
+        raise Hint("returned values that contain nan or inf; expected one finite value per state")
     return V
 
 
@@ -69,11 +71,16 @@ def test_frozen_lake_uniform_policy(submission):
 
 
 @check(exercise="policy_evaluation", points=1, visibility="hidden",
-       message="policy_evaluation must not modify the MDP's arrays or the policy it is given.")
+       message="policy_evaluation must not modify the MDP's arrays or the policy it is given (this check "
+               "counts once the values it returns are right).")
 def test_inputs_untouched(submission):
     mdp = seeded_random_mdps(n_terminal=1)[0]
     pi = random_policy(mdp.n_states, mdp.n_actions, seed=0)
     before = (mdp.P.copy(), mdp.R.copy(), pi.copy())
-    submission.policy_evaluation(mdp, pi, 1e-10)
+    V = submission.policy_evaluation(mdp, pi, 1e-10)
     for a, b in zip(before, (mdp.P, mdp.R, pi)):
         np.testing.assert_array_equal(a, b)
+    # leaving the inputs alone counts only for a call that did its job
+    if not np.allclose(_shape_hint(V, mdp), exact_policy_value(mdp, pi), atol=1e-6):
+        raise Hint("your values are not those of the policy here (see the other checks): leaving the inputs "
+                   "untouched counts only once policy_evaluation returns V^pi")

@@ -15,13 +15,15 @@ N = 20_000
 def _draw(submission, q, epsilon, seed, n=N):
     rng = np.random.default_rng(seed)
     q = np.asarray(q, dtype=float)
-    actions = []
-    for _ in range(n):
-        a = submission.epsilon_greedy(q.copy(), epsilon, rng)
-        if not isinstance(a, (int, np.integer)) or not 0 <= a < len(q):
-            raise Hint(f"returned {a!r}; expected an int action index in [0, {len(q)})")
-        actions.append(int(a))
+    actions = [_action(submission, q, epsilon, rng) for _ in range(n)]
     return np.bincount(actions, minlength=len(q)) / n
+
+
+def _action(submission, q, epsilon, rng) -> int:
+    a = submission.epsilon_greedy(q.copy(), epsilon, rng)
+    if not isinstance(a, (int, np.integer)) or not 0 <= a < len(q):
+        raise Hint(f"returned {a!r}; expected an int action index in [0, {len(q)})")
+    return int(a)
 
 
 def _close(freq, expected):
@@ -60,9 +62,16 @@ def test_ties_broken_at_random(submission):
 
 @check(exercise="epsilon_greedy", points=1, visibility="hidden",
        message="Draw all randomness from the rng argument (rng.random(), rng.integers(), rng.choice()), "
-               "never from np.random or the random module: the same seed must give the same actions.")
+               "never from np.random or the random module: the same seed must give the same actions (this "
+               "check counts once those actions are epsilon-greedy).")
 def test_uses_the_given_rng(submission):
     q = np.array([1.0, 1.0, 0.5, 0.0])
-    runs = [[submission.epsilon_greedy(q, 0.5, rng) for _ in range(200)]
+    runs = [[_action(submission, q, 0.5, rng) for _ in range(200)]
             for rng in (np.random.default_rng(7), np.random.default_rng(7))]
     assert runs[0] == runs[1]
+    # the same actions from the same seed count only if they are epsilon-greedy: with epsilon = 0.5 each action
+    # is explored 12.5% of the time, and the two greedy ones take 75% of the choices (5 standard deviations: 0.6-0.9)
+    counts = np.bincount(runs[0], minlength=len(q))
+    if counts.min() == 0 or not 0.6 <= (counts[0] + counts[1]) / len(runs[0]) <= 0.9:
+        raise Hint(f"with Q = [1, 1, 0.5, 0] and epsilon = 0.5 your 200 choices picked actions 0, 1, 2, 3 "
+                   f"{counts.tolist()} times: not epsilon-greedy (the rng is judged once the choice itself is right)")

@@ -4,12 +4,12 @@ import numpy as np
 
 from course.tabular import Transition
 from grader.checks import check
-from grader.suites.nb02_tabular_q_learning.transitions import (as_td_error, cliff_greedy_returns, random_cases,
+from grader.suites.nb02_tabular_q_learning.transitions import (as_finite_td_error, cliff_greedy_returns, random_cases,
                                                                 small_table)
 
 
 def _update(submission, Q, t, alpha, gamma):
-    return as_td_error(submission.q_learning_update(Q, t, alpha, gamma))
+    return as_finite_td_error(submission.q_learning_update(Q, t, alpha, gamma))
 
 
 @check(exercise="q_learning_update", points=2, visibility="public",
@@ -47,7 +47,9 @@ def test_in_place_single_entry(submission):
         mine = Q.copy()
         delta = _update(submission, mine, t, alpha, gamma)
         changed = np.argwhere(~np.isclose(mine, Q)).tolist()
-        assert changed in ([], [[t.state, t.action]]), "entries other than Q[s, a] changed"
+        if not changed:  # no case has a TD error near 0: a right update moves Q[s, a]
+            raise Hint("Q[s, a] did not change: update the table you are given in place, Q[s, a] += alpha * delta")
+        assert changed == [[t.state, t.action]], "entries other than Q[s, a] changed"
         # whatever the target, Q[s, a] must have moved by alpha times the returned TD error
         assert abs(mine[t.state, t.action] - (Q[t.state, t.action] + alpha * delta)) < 1e-9
 
@@ -63,7 +65,7 @@ def test_matches_reference_on_random_transitions(submission, reference):
         np.testing.assert_allclose(mine, ref, atol=1e-9)
 
 
-@check(exercise="q_learning_update", points=3, visibility="hidden", timeout=20,
+@check(exercise="q_learning_update", points=3, visibility="hidden", timeout=20, after_others=True,
        message="Inside the course's training loop (CliffWalking, alpha = 0.5, epsilon = 0.1, 500 "
                "episodes), your update should make the greedy policy walk the optimal path along the "
                "cliff (return -13) for most seeds.")

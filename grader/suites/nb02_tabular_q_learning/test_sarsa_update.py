@@ -4,12 +4,12 @@ import numpy as np
 
 from course.tabular import Transition
 from grader.checks import check
-from grader.suites.nb02_tabular_q_learning.transitions import (as_td_error, cliff_greedy_returns, random_cases,
+from grader.suites.nb02_tabular_q_learning.transitions import (as_finite_td_error, cliff_greedy_returns, random_cases,
                                                                 small_table)
 
 
 def _update(submission, Q, t, next_action, alpha, gamma):
-    return as_td_error(submission.sarsa_update(Q, t, next_action, alpha, gamma))
+    return as_finite_td_error(submission.sarsa_update(Q, t, next_action, alpha, gamma))
 
 
 @check(exercise="sarsa_update", points=2, visibility="public",
@@ -28,7 +28,8 @@ def test_hand_computed(submission):
 def test_uses_next_action_not_max(submission):
     Q = small_table()
     delta = _update(submission, Q, Transition(0, 1, 2.0, 1, False, False), 0, 0.5, 0.9)
-    assert abs(delta - (2.0 + 0.9 * 1.0)) < 1e-9
+    assert abs(delta - (2.0 + 0.9 * 1.0)) < 1e-9, "TD error"
+    assert abs(Q[0, 1] - 0.5 * 2.9) < 1e-9, "Q[0, 1]"
 
 
 @check(exercise="sarsa_update", points=2, visibility="hidden",
@@ -37,8 +38,10 @@ def test_uses_next_action_not_max(submission):
 def test_terminated_vs_truncated(submission):
     Q = small_table()
     assert abs(_update(submission, Q, Transition(0, 1, 2.0, 1, True, False), 1, 0.5, 0.9) - 2.0) < 1e-9
+    assert abs(Q[0, 1] - 1.0) < 1e-9, "Q[0, 1] after a terminated transition"
     Q = small_table()
     assert abs(_update(submission, Q, Transition(0, 1, 2.0, 1, False, True), 1, 0.5, 0.9) - 4.7) < 1e-9
+    assert abs(Q[0, 1] - 2.35) < 1e-9, "Q[0, 1] after a truncated transition"
 
 
 @check(exercise="sarsa_update", points=2, visibility="hidden",
@@ -53,7 +56,7 @@ def test_matches_reference_on_random_transitions(submission, reference):
         assert abs(delta - ref_delta) < 1e-9
 
 
-@check(exercise="sarsa_update", points=3, visibility="hidden", timeout=20,
+@check(exercise="sarsa_update", points=3, visibility="hidden", timeout=20, after_others=True,
        message="Inside the course's training loop (CliffWalking, alpha = 0.5, epsilon = 0.1, 500 "
                "episodes), SARSA should learn a path to the goal that keeps away from the cliff edge "
                "(greedy return -15 or -17, not -13) for most seeds.")

@@ -26,6 +26,14 @@ def as_td_error(delta) -> float:
     return float(delta)
 
 
+def as_finite_td_error(delta) -> float:
+    """:func:`as_td_error`, which must also be a finite number."""
+    delta = as_td_error(delta)
+    if not np.isfinite(delta):
+        raise Hint(f"returned {delta}; expected the TD error as a finite float")
+    return delta
+
+
 def small_table() -> np.ndarray:
     """A 3-state, 2-action table: Q[1] = [1, 3], everything else 0."""
     Q = np.zeros((3, 2))

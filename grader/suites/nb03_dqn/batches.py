@@ -24,6 +24,7 @@ from course.envs import make_env
 from course.networks import QNetwork
 from course.replay import Batch, ReplayBuffer
 from grader.checks import Hint
+from grader.suites.common import as_finite, check_follows_target  # noqa: F401 -- as_finite re-exported
 from grader.testnets import Recording, TableQ  # noqa: F401 -- re-exported for the checks
 
 OBS_DIM, N_ACTIONS = 4, 2  # CartPole-v1
@@ -186,6 +187,29 @@ def as_epsilon(value) -> float:
     if not isinstance(value, (float, int, np.floating, np.integer)) or np.ndim(value) != 0:
         raise Hint(f"returned {type(value).__name__}; expected epsilon as one float")
     return float(value)
+
+
+def check_follows_target_net(y: torch.Tensor, y_other: torch.Tensor, batch: Batch) -> None:
+    """``y`` and ``y_other``: one function's targets on ``batch`` with two different target networks. On the
+    rows that did not terminate they must differ: a y that ignores the target network (zeros, r alone, a
+    constant) has no gradient into it either, but it is no target."""
+    check_follows_target(y, y_other, batch, "y does not change when the target network does: it must bootstrap from the target "
+                   "network's values at s' on every transition that did not terminate")
+
+
+def check_prioritised(td_errors: np.ndarray, probs: np.ndarray, weights: np.ndarray | None = None) -> None:
+    """A larger |delta| must mean a larger probability (and, given ``weights``, a smaller weight), and not all
+    probabilities may be equal: uniform sampling is right for alpha = 0 only."""
+    order = np.argsort(np.abs(td_errors), kind="stable")
+    p = probs[order]
+    if not (p[-1] > p[0] and np.all(np.diff(p) >= -1e-9 * p[-1])):
+        raise Hint("the probabilities do not grow with |delta|: a transition with a larger TD error must be "
+                   "sampled more often (P(i) = p_i^alpha / sum_k p_k^alpha, p_i = |delta_i| + eps)")
+    if weights is not None:
+        w = weights[order]
+        if not (w[-1] < w[0] and np.all(np.diff(w) <= 1e-9 * w[0])):
+            raise Hint("the importance weights do not shrink as |delta| grows: a transition sampled more often "
+                       "must weigh less, w_i = (N * P(i))^(-beta) / max_k (N * P(k))^(-beta)")
 
 
 def show(values) -> str:

@@ -5,6 +5,7 @@ import torch
 from grader.checks import Hint, check
 from grader.suites.nb03_dqn.batches import (TableQ, as_targets, cartpole_batch, check_bootstrap_mask, hand_batch,
                                              network_pair, show, with_random_rewards)
+from grader.suites.nb03_dqn.batches import NET_PAIRS, as_finite, check_follows_target_net, q_network
 
 # At s' = 1 the online network prefers action 1 (values [1, 3]), the target network action 0 ([4, 2])
 ONLINE = [[0.0, 0.0], [1.0, 3.0], [0.5, -0.5]]
@@ -44,17 +45,20 @@ def test_hand_computed(submission):
 
 @check(exercise="double_dqn_target", points=1, visibility="public",
        message="The target must be a constant for the loss: no gradient may flow into the target network "
-               "(nor the online one) through y. Compute y under `with torch.no_grad():`.")
+               "(nor the online one) through y. Compute y under `with torch.no_grad():`. (This check counts "
+               "once y is a finite target that follows the target network.)")
 def test_no_gradient_through_target(submission):
     batch = cartpole_batch(0)
     online, target_net = network_pair(0, batch)
     y = submission.double_dqn_target(online, target_net, batch, 0.99)
     if isinstance(y, torch.Tensor) and y.requires_grad:
         raise Hint("y.requires_grad is True: it is still attached to a network's graph")
-    y = as_targets(y, len(batch.reward))
+    y = as_finite(as_targets(y, len(batch.reward)), "y")
     q = online(batch.obs).gather(1, batch.action.unsqueeze(1)).squeeze(1)
     ((q - y) ** 2).mean().backward()
     assert all(p.grad is None for p in target_net.parameters())
+    # a y without gradient counts only if it is a target: it must follow the target network
+    check_follows_target_net(y, _target(submission, online, q_network(NET_PAIRS[1][1]), batch, 0.99), batch)
 
 
 @check(exercise="double_dqn_target", points=3, visibility="hidden",

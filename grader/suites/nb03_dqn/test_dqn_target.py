@@ -8,6 +8,7 @@ from course.dqn import DQNConfig, train_dqn
 from grader.checks import Hint, check
 from grader.suites.nb03_dqn.batches import (TableQ, as_targets, cartpole_batch, check_bootstrap_mask, hand_batch,
                                              network_pair, show, with_random_rewards)
+from grader.suites.nb03_dqn.batches import NET_PAIRS, as_finite, check_follows_target_net, q_network
 
 # Q_target(s, .) of the hand-made batch: state 1 is worth [1, 3], state 2 [2, -1]
 TABLE = [[0.0, 0.0], [1.0, 3.0], [2.0, -1.0]]
@@ -33,17 +34,20 @@ def test_hand_computed(submission):
 
 @check(exercise="dqn_target", points=1, visibility="public",
        message="The target must be a constant for the loss: no gradient may flow into the target network. "
-               "Compute y under `with torch.no_grad():` (or detach it).")
+               "Compute y under `with torch.no_grad():` (or detach it). (This check counts once y is a "
+               "finite target that follows the target network.)")
 def test_no_gradient_into_target_net(submission):
     batch = cartpole_batch(0)
     q_net, target_net = network_pair(0, batch)
     y = submission.dqn_target(target_net, batch, 0.99)
     if isinstance(y, torch.Tensor) and y.requires_grad:
         raise Hint("y.requires_grad is True: it is still attached to the target network's graph")
-    y = as_targets(y, len(batch.reward))
+    y = as_finite(as_targets(y, len(batch.reward)), "y")
     q = q_net(batch.obs).gather(1, batch.action.unsqueeze(1)).squeeze(1)
     ((q - y) ** 2).mean().backward()
     assert all(p.grad is None for p in target_net.parameters())
+    # a y without gradient counts only if it is a target: it must follow the target network
+    check_follows_target_net(y, _target(submission, q_network(NET_PAIRS[1][1]), batch, 0.99), batch)
 
 
 @check(exercise="dqn_target", points=2, visibility="hidden",
@@ -86,6 +90,8 @@ def test_uses_only_target_net_and_next_states(submission):
     assert all(torch.equal(a, b) for a, b in zip(before, batch)), "batch modified"
     other = batch._replace(obs=torch.randn_like(batch.obs), action=1 - batch.action)
     torch.testing.assert_close(_target(submission, target_net, other, 0.99), y)
+    # ... and not through nothing at all (zeros, r alone): y must follow the target network
+    check_follows_target_net(as_finite(y, "y"), _target(submission, q_network(NET_PAIRS[0][1]), batch, 0.99), batch)
 
 
 @check(exercise="dqn_target", points=3, visibility="hidden", timeout=60, after_others=True,

@@ -10,7 +10,10 @@ SCHEDULES = [(1.0, 0.05, 10_000), (1.0, 0.1, 7), (0.5, 0.02, 3), (0.9, 0.0, 1_00
 
 
 def _eps(submission, step, start, end, decay):
-    return as_epsilon(submission.linear_epsilon(step, start, end, decay))
+    eps = as_epsilon(submission.linear_epsilon(step, start, end, decay))
+    if not np.isfinite(eps):
+        raise Hint(f"returned {eps} at step {step}; expected a finite epsilon between eps_end and eps_start")
+    return eps
 
 
 @check(exercise="linear_epsilon", points=1, visibility="public",
@@ -33,9 +36,14 @@ def test_midpoint(submission):
 
 @check(exercise="linear_epsilon", points=2, visibility="hidden",
        message="After decay_steps, epsilon must stay at eps_end for ever (neither keep falling below it "
-               "nor creep back up): clip the fraction of the decay at 1, min(step / decay_steps, 1).")
+               "nor creep back up): clip the fraction of the decay at 1, min(step / decay_steps, 1). (This "
+               "check counts once the schedule starts at eps_start.)")
 def test_flat_after_decay(submission):
     for start, end, decay in SCHEDULES:
+        eps0 = _eps(submission, 0, start, end, decay)
+        if abs(eps0 - start) > 1e-9:  # a constant eps_end is flat too, but it is no schedule
+            raise Hint(f"epsilon(0) = {eps0:.6g} with eps_start = {start}, eps_end = {end}: the schedule must start "
+                       "at eps_start (the flat part after decay_steps counts once it does)")
         for step in (decay, decay + 1, 2 * decay + 3, 10 * decay, 10**7):
             eps = _eps(submission, step, start, end, decay)
             if abs(eps - end) > 1e-9:
@@ -44,12 +52,18 @@ def test_flat_after_decay(submission):
 
 
 @check(exercise="linear_epsilon", points=1, visibility="hidden",
-       message="epsilon should never increase with the step and should stay between eps_end and eps_start.")
+       message="epsilon should never increase with the step and should stay between eps_end and eps_start, "
+               "going from eps_start (step 0) down to eps_end.")
 def test_monotone_and_bounded(submission):
     for start, end, decay in SCHEDULES:
         values = np.array([_eps(submission, step, start, end, decay) for step in range(0, 3 * decay + 2)])
         assert np.all(np.diff(values) <= 1e-12), "increases"
         assert np.all((values >= end - 1e-12) & (values <= start + 1e-12)), "out of bounds"
+        # a constant is monotone and bounded too: the schedule must also go from eps_start to eps_end
+        if abs(values[0] - start) > 1e-9 or abs(values[-1] - end) > 1e-9:
+            raise Hint(f"with eps_start = {start}, eps_end = {end}, decay_steps = {decay} your epsilon goes from "
+                       f"{values[0]:.6g} (step 0) to {values[-1]:.6g} (step {len(values) - 1}); expected from "
+                       "eps_start to eps_end")
 
 
 @check(exercise="linear_epsilon", points=1, visibility="hidden",

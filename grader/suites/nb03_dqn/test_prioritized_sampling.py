@@ -3,7 +3,7 @@
 import numpy as np
 
 from grader.checks import Hint, check
-from grader.suites.nb03_dqn.batches import as_probs_weights, show
+from grader.suites.nb03_dqn.batches import as_probs_weights, check_prioritised, show
 
 
 def _sample(submission, td_errors, alpha, beta, **kw):
@@ -32,7 +32,7 @@ def test_hand_computed(submission):
 @check(exercise="prioritized_sampling", points=1, visibility="public",
        message="The probabilities must be non-negative and sum to 1, and the importance weights must lie in "
                "(0, 1] with a maximum of exactly 1 (divide them by their maximum); td_errors must not be "
-               "modified.")
+               "modified. A larger |delta| must give a larger probability and a smaller weight.")
 def test_normalised(submission):
     td = _td_errors(200, seed=0)
     given = td.copy()
@@ -44,17 +44,20 @@ def test_normalised(submission):
     if abs(weights.max() - 1) > 1e-9:
         raise Hint(f"the largest weight is {weights.max():.4g}; normalise the weights by their maximum")
     assert np.all(weights > 0), "weights"
+    check_prioritised(td, probs, weights)  # a uniform answer is normalised too, but it is no prioritisation
 
 
 @check(exercise="prioritized_sampling", points=1, visibility="hidden",
        message="alpha = 0 must give uniform sampling (P = 1/N for every transition), and beta = 0 must give "
-               "weights that are all 1 (no correction).")
+               "weights that are all 1 (no correction), while with alpha > 0 the probabilities still grow "
+               "with |delta|.")
 def test_alpha_zero_uniform_beta_zero_ones(submission):
     td = _td_errors(50, seed=1)
     probs, _ = _sample(submission, td, 0.0, 0.4)
     np.testing.assert_allclose(probs, np.full(len(td), 1 / len(td)), rtol=1e-9)
-    _, weights = _sample(submission, td, 0.6, 0.0)
+    probs, weights = _sample(submission, td, 0.6, 0.0)
     np.testing.assert_allclose(weights, np.ones(len(td)), rtol=1e-9)
+    check_prioritised(td, probs)  # uniform probabilities and unit weights are right for alpha = 0, beta = 0 only
 
 
 @check(exercise="prioritized_sampling", points=1, visibility="hidden",
@@ -62,8 +65,10 @@ def test_alpha_zero_uniform_beta_zero_ones(submission):
                "the sign of the TD errors must change neither the probabilities nor the weights.")
 def test_sign_does_not_matter(submission):
     td = _td_errors(50, seed=2)
-    for a, b in zip(_sample(submission, td, 0.6, 0.4), _sample(submission, -td, 0.6, 0.4)):
+    probs, weights = _sample(submission, td, 0.6, 0.4)
+    for a, b in zip((probs, weights), _sample(submission, -td, 0.6, 0.4)):
         np.testing.assert_allclose(a, b, rtol=1e-9)
+    check_prioritised(td, probs, weights)  # zeros, or a uniform answer, ignore the sign too
 
 
 @check(exercise="prioritized_sampling", points=2, visibility="hidden",

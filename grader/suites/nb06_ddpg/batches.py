@@ -29,6 +29,7 @@ from course.networks import Actor, Critic, TwinCritic
 from course.offpolicy import LoopConfig
 from course.replay import Batch, ReplayBuffer
 from grader.checks import Hint
+from grader.suites.common import as_finite, check_follows_target  # noqa: F401 -- as_finite re-exported
 
 PENDULUM, CHEETAH = "Pendulum-v1", "HalfCheetah-v5"
 EPISODE_STEPS = {PENDULUM: 20, CHEETAH: 25}  # short time limits: every batch has truncated rows
@@ -150,6 +151,14 @@ def as_target(y, batch: Batch) -> torch.Tensor:
     if y.dtype != torch.float32:
         raise Hint(f"returned dtype {y.dtype}; expected torch.float32, like the batch")
     return y
+
+
+def check_follows_target_critic(y: torch.Tensor, y_other: torch.Tensor, batch: Batch) -> None:
+    """``y`` and ``y_other``: one function's targets on ``batch`` with two different target critics. On the
+    rows that did not terminate they must differ: a y that ignores the target networks (zeros, r alone, a
+    constant) has no gradient into them either, but it is no target."""
+    check_follows_target(y, y_other, batch, "y does not change when the target critic does: it must bootstrap from the target "
+                   "networks' value at (s', a') on every transition that did not terminate")
 
 
 def assert_close(actual: torch.Tensor, expected, rtol: float = 1e-5, atol: float = 1e-5) -> None:

@@ -8,6 +8,7 @@ from course.replay import Batch
 from grader.checks import Hint, check
 from grader.suites.nb06_ddpg.batches import (CHEETAH, Recorder, action_space, actor, as_loss, assert_close, critic,
                                              parameters, real_batch, same_values)
+from grader.suites.nb06_ddpg.batches import as_finite
 from grader.testnets import Peaked, Scaled
 
 
@@ -63,7 +64,7 @@ def test_value_and_actor_gradient_match_reference(submission, reference):
 def test_gradient_flows_through_the_actor(submission):
     batch, mu, q = _case(seed=2)
     calls = Recorder(mu, q)
-    loss = as_loss(submission.ddpg_actor_loss(batch, mu, q))
+    loss = as_finite(as_loss(submission.ddpg_actor_loss(batch, mu, q)), "the loss")
     if calls.inputs(mu, 0) is None:
         raise Hint("the actor was never called: the loss is about the actor's actions mu(s)")
     assert torch.equal(calls.inputs(mu, 0), batch.obs), "the actor was not applied to batch.obs"
@@ -80,10 +81,15 @@ def test_gradient_flows_through_the_actor(submission):
 @check(exercise="ddpg_actor_loss", points=1, visibility="hidden",
        message="Only return the loss: the function must not call backward() or an optimiser, nor change the "
                "actor's or the critic's parameters (the agent does the backward pass and the actor's step, "
-               "with the critic frozen).")
-def test_returns_the_loss_only(submission):
+               "with the critic frozen). (This check counts once the loss is right.)")
+def test_returns_the_loss_only(submission, reference):
     batch, mu, q = _case(seed=4)
+    expected = reference.ddpg_actor_loss(batch, copy.deepcopy(mu), copy.deepcopy(q)).item()
     saved_mu, saved_q = parameters(mu), parameters(q)
-    as_loss(submission.ddpg_actor_loss(batch, mu, q))
+    loss = as_finite(as_loss(submission.ddpg_actor_loss(batch, mu, q)), "the loss")
     assert same_values(mu, saved_mu) and same_values(q, saved_q), "parameters changed"
     assert all(p.grad is None for net in (mu, q) for p in net.parameters()), "gradients were computed"
+    # returning only the loss counts only if it is the loss
+    if not loss.requires_grad or abs(loss.item() - expected) > 1e-6 + 1e-5 * abs(expected):
+        raise Hint("your loss is not -mean_i Q(s_i, mu(s_i)), with a gradient into the actor, here (see the other "
+                   "checks): this check counts only once the loss is right")

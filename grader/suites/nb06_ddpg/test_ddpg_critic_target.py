@@ -10,6 +10,7 @@ from grader.checks import Hint, check
 from grader.suites.nb06_ddpg.batches import (CHEETAH, PENDULUM, Recorder, action_space, actor, as_target, assert_close,
                                              critic, majority_learns, pendulum_loop, real_batch, with_terminations)
 from grader.testnets import FirstPlusThreeA, TwiceFirst
+from grader.suites.nb06_ddpg.batches import as_finite, check_follows_target_critic
 
 GAMMA = 0.99
 
@@ -43,14 +44,18 @@ def test_hand_computed(submission):
 @check(exercise="ddpg_critic_target", points=1, visibility="public",
        message="Return one target per transition: a (B,) float32 tensor, that does not require grad. "
                "Compute it under torch.no_grad() (or detach it): y is a fixed regression target, and no "
-               "gradient may reach the target networks.")
+               "gradient may reach the target networks. (This check counts once y is a finite target that "
+               "follows the target networks.)")
 def test_shape_and_no_gradient(submission):
     batch, target_actor, target_critic = _case(PENDULUM)
-    y = as_target(submission.ddpg_critic_target(batch, target_actor, target_critic, GAMMA), batch)
+    y = as_finite(as_target(submission.ddpg_critic_target(batch, target_actor, target_critic, GAMMA), batch), "y")
     assert not y.requires_grad, "y requires grad"
     online = critic(3, 1, seed=5)
     torch.nn.functional.mse_loss(online(batch.obs, batch.action), y).backward()
     assert all(p.grad is None for net in (target_actor, target_critic) for p in net.parameters())
+    # a y without gradient counts only if it is a target: it must follow the target critic
+    other = as_target(submission.ddpg_critic_target(batch, target_actor, critic(3, 1, seed=11), GAMMA), batch)
+    check_follows_target_critic(y, other.detach(), batch)
 
 
 @check(exercise="ddpg_critic_target", points=2, visibility="hidden",
@@ -76,7 +81,7 @@ def test_matches_reference_on_halfcheetah(submission, reference):
 def test_target_networks_at_next_state(submission):
     batch, target_actor, target_critic = _case(CHEETAH, seed=6)
     calls = Recorder(target_actor, target_critic)
-    submission.ddpg_critic_target(batch, target_actor, target_critic, GAMMA)
+    y = submission.ddpg_critic_target(batch, target_actor, target_critic, GAMMA)
     seen_obs = calls.inputs(target_actor, 0)
     if seen_obs is None:
         raise Hint("target_actor was never called: a' is the target actor's action at s'")
@@ -87,6 +92,7 @@ def test_target_networks_at_next_state(submission):
     assert torch.equal(critic_obs, batch.next_obs), "the target critic was not evaluated at s'"
     with torch.no_grad():
         assert_close(critic_action, target_actor(batch.next_obs))
+    as_finite(as_target(y, batch), "y")  # and the call returned a target
 
 
 @check(exercise="ddpg_critic_target", points=2, visibility="hidden",

@@ -22,6 +22,8 @@ def _step(submission, x, theta, mu, sigma, dt, rng):
         shape = out.shape if isinstance(out, np.ndarray) else type(out).__name__
         raise Hint(f"returned {shape}; expected an array of the same shape as x, {x.shape}: one value per "
                    "action dimension")
+    if not np.all(np.isfinite(out)):
+        raise Hint("returned values that contain nan or inf; expected a finite x_next")
     return out
 
 
@@ -41,11 +43,17 @@ def test_mean_reversion_without_noise(submission):
 
 @check(exercise="ou_noise_step", points=1, visibility="public",
        message="Return a new array and leave x unchanged: `x += ...` (or x[:] = ...) overwrites the "
-               "caller's noise state. Write x_next = x + ... instead.")
+               "caller's noise state. Write x_next = x + ... instead. (This check counts once x_next is one "
+               "small step away from x.)")
 def test_x_is_left_unchanged(submission):
     x = X.copy()
-    _step(submission, x, 0.15, 0.0, 0.2, 0.01, np.random.default_rng(1))
+    out = _step(submission, x, 0.15, 0.0, 0.2, 0.01, np.random.default_rng(1))
     np.testing.assert_array_equal(x, X)
+    # leaving x alone counts only for a step: x_next moves, but only a little (by about sigma * sqrt(dt) = 0.02)
+    if np.array_equal(out, X) or np.abs(out - X).max() > 1.0:
+        raise Hint(f"x_next = {np.round(out, 3).tolist()} from x = {X.tolist()} (theta = 0.15, mu = 0, sigma = 0.2, "
+                   "dt = 0.01): one step must move x a little (by about sigma * sqrt(dt) = 0.02), neither leave it "
+                   "as it is nor jump away")
 
 
 @check(exercise="ou_noise_step", points=3, visibility="hidden",
@@ -69,6 +77,8 @@ def test_one_step_mean_and_variance(submission):
                "one scalar draw shared by all dimensions moves them in lockstep.")
 def test_independent_noise_per_dimension(submission):
     steps = _steps(submission, np.zeros(6), 0.15, 0.0, 1.0, 0.01, seed=3)
+    if np.any(steps.std(axis=0) == 0):
+        raise Hint("x_next is the same on every call in some action dimension: no noise was added there")
     corr = np.corrcoef(steps.T)[np.triu_indices(6, k=1)]
     assert np.all(np.abs(corr) < 5 / np.sqrt(N))
     _step(submission, np.zeros(1), 0.15, 0.0, 1.0, 0.01, np.random.default_rng(4))  # and a 1-dim action

@@ -23,6 +23,7 @@ from grader.suites.nb06_ddpg.batches import (BOX, CHEETAH, HALF_WIDTH, PENDULUM,
                                              as_target, assert_close, box_actions, majority_learns,
                                              pendulum_loop, real_batch, twin_critic, with_terminations)
 from grader.testnets import FirstTwo, Twin, Weighted
+from grader.suites.nb06_ddpg.batches import as_finite, check_follows_target_critic
 
 GAMMA = 0.99
 WIDE = gym.spaces.Box(low=-np.array([3.0, 4.0, 5.0, 3.0, 4.0, 5.0], dtype=np.float32),
@@ -59,14 +60,14 @@ class _Case:
         """``fn``'s target on fresh copies of the networks (and on ``batch``, if given)."""
         batch = self.batch if batch is None else batch
         args = self.args(copy.deepcopy(self.actor), copy.deepcopy(self.critic))
-        return as_target(fn(batch, *args[1:]), batch).detach()
+        return as_finite(as_target(fn(batch, *args[1:]), batch), "y").detach()
 
     def target_action(self, fn) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """(mu'(s'), the actions ``fn`` evaluated the target critics at, the observations it evaluated them
         at), each (B, .), recorded on fresh copies of the networks."""
         target_actor, target_critic = copy.deepcopy(self.actor), copy.deepcopy(self.critic)
         calls = Recorder(target_actor, target_critic.q1, target_critic.q2)
-        as_target(fn(*self.args(target_actor, target_critic)), self.batch)
+        as_finite(as_target(fn(*self.args(target_actor, target_critic)), self.batch), "y")
         with torch.no_grad():
             mu = target_actor(self.batch.next_obs)
         for q in (target_critic.q1, target_critic.q2):
@@ -112,16 +113,20 @@ def test_hand_computed(submission):
 
 @check(exercise="td3_target", points=1, visibility="public",
        message="Return one target per transition, a (B,) float32 tensor, computed under torch.no_grad() (or "
-               "detached): y is a fixed regression target, and no gradient may reach the target networks.")
+               "detached): y is a fixed regression target, and no gradient may reach the target networks. (This "
+               "check counts once y is a finite target that follows the target networks.)")
 def test_shape_and_no_gradient(submission):
     case = _real(PENDULUM, seed=0)
     target_actor, target_critic = case.actor, case.critic  # trainable, so that autograd would record
-    y = as_target(submission.td3_target(*case.args(target_actor, target_critic)), case.batch)
+    y = as_finite(as_target(submission.td3_target(*case.args(target_actor, target_critic)), case.batch), "y")
     assert not y.requires_grad, "y requires grad"
     online = twin_critic(3, 1, seed=9)
     q1, q2 = online(case.batch.obs, case.batch.action)
     (((q1 - y) ** 2).mean() + ((q2 - y) ** 2).mean()).backward()
     assert all(p.grad is None for net in (target_actor, target_critic) for p in net.parameters())
+    # a y without gradient counts only if it is a target: it must follow the target critics
+    other = as_target(submission.td3_target(*case.args(target_actor, twin_critic(3, 1, seed=12))), case.batch)
+    check_follows_target_critic(y, other.detach(), case.batch)
 
 
 @check(exercise="td3_target", points=2, visibility="hidden",

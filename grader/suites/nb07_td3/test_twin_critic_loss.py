@@ -8,6 +8,7 @@ from course.replay import Batch
 from grader.checks import Hint, check
 from grader.suites.nb06_ddpg.batches import (CHEETAH, Recorder, as_loss, assert_close, parameters, real_batch,
                                              same_values, twin_critic)
+from grader.suites.nb06_ddpg.batches import as_finite
 from grader.testnets import Fixed, FixedTwin
 
 
@@ -82,12 +83,13 @@ def test_both_critics_regress_on_y(submission, reference):
 @check(exercise="twin_critic_loss", points=1, visibility="hidden",
        message="Evaluate both critics at the batch's own transitions, (batch.obs, batch.action), and leave "
                "everything else alone: no backward() or optimiser step inside the function, no change to y "
-               "or to the critics' parameters.")
-def test_stored_transitions_and_no_side_effects(submission):
+               "or to the critics' parameters. (This check counts once the loss is right.)")
+def test_stored_transitions_and_no_side_effects(submission, reference):
     batch, critic, y = _case(seed=2)
+    expected = reference.twin_critic_loss(copy.deepcopy(critic), batch, y.clone()).item()
     calls = Recorder(critic.q1, critic.q2)
     saved, y_saved = parameters(critic), y.clone()
-    as_loss(submission.twin_critic_loss(critic, batch, y))
+    loss = as_finite(as_loss(submission.twin_critic_loss(critic, batch, y)), "the loss")
     for q in (critic.q1, critic.q2):
         obs, action = calls.inputs(q, 0), calls.inputs(q, 1)
         if obs is None:
@@ -95,3 +97,7 @@ def test_stored_transitions_and_no_side_effects(submission):
         assert torch.equal(obs, batch.obs) and torch.equal(action, batch.action), "not at (s, a) of the batch"
     assert same_values(critic, saved) and torch.equal(y, y_saved), "parameters or y changed"
     assert all(p.grad is None for p in critic.parameters()), "gradients were computed inside the function"
+    # leaving everything alone counts only if the loss is right
+    if not loss.requires_grad or abs(loss.item() - expected) > 1e-6 + 1e-5 * abs(expected):
+        raise Hint("your loss is not MSE(Q_1(s, a), y) + MSE(Q_2(s, a), y), with a gradient into the critics, here "
+                   "(see the other checks): this check counts only once the loss is right")

@@ -42,3 +42,7 @@ def test_multiples_of_the_delay(submission):
                "return True for every n (n % 1 == 1, for one, is never true).")
 def test_delay_one_is_every_update(submission):
     assert _schedule(submission, 1, n=20) == list(range(1, 21))
+    # True for every n is right for policy_delay = 1 only
+    if _schedule(submission, 4, n=8) == list(range(1, 9)):
+        raise Hint("your rule says True for every n whatever policy_delay is: with policy_delay = 4 the actor "
+                   "must wait for the 4th critic update")
