@@ -91,3 +91,13 @@ def check(*, exercise: str, points: float, visibility: Visibility, message: str,
         return fn
 
     return decorate
+
+
+def calls(fn: Callable, arg_tuples) -> list:
+    """``[fn(*args) for args in arg_tuples]``, in order. When graded, ``fn`` runs in the student
+    process and this is one round trip instead of one per call: use it for checks that call a
+    function thousands of times (sampling, schedules). Arguments shared between the tuples (an rng)
+    are the same object in every call, as in the loop."""
+    arg_tuples = list(arg_tuples)
+    many = getattr(fn, "map", None)
+    return many(arg_tuples) if many is not None else [fn(*args) for args in arg_tuples]

@@ -24,9 +24,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from grader import wire
+from grader.wire import torch_if_loaded
 from grader.protocol import DETAIL_CHARS, CheckTimeout, StudentError
 from grader.reaper import kill_tree, uid_for_judge
 
@@ -56,6 +56,7 @@ class StudentProcess:
         self.budget_s = float("inf")  # CPU seconds the current check may still use
         self.budget_start = 0.0
         self.check_budget = float("inf")
+        self._cpu_read_at = 0.0
         self.load = None  # the first "loaded" / "load_error" / "sandbox_error" event
 
     # ----------------------------------------------------------------- life cycle
@@ -118,6 +119,7 @@ class StudentProcess:
         event = self.start()
         if event.get("event") != "loaded":
             raise StudentError(f"your cell could not be run again: {event.get('detail', '')}")
+        self.budget_start = self.cpu_time()  # the new process's start-up is not the check's
 
     def stop(self) -> None:
         """Kill the student process and every process it started; remove its files."""
@@ -147,12 +149,14 @@ class StudentProcess:
     def begin_check(self, cpu_budget_s: float) -> None:
         self.check_budget = cpu_budget_s
         self.budget_start = self.cpu_time() if self.alive() else 0.0
-        self.restart_offset = 0.0
+        self._cpu_read_at = time.monotonic()
 
     # ----------------------------------------------------------------- calls
     def _read(self, deadline_cpu: float, wall_s: float) -> tuple[dict, bytes]:
+        """The next frame from the student process, while its CPU time since ``self.budget_start``
+        stays within ``deadline_cpu`` and the wall time within ``wall_s``. The CPU time is read from
+        /proc only while the answer is late (50 ms), so a quick call costs no /proc read."""
         start_wall = time.monotonic()
-        start_cpu = self.cpu_time()
 
         def wait() -> None:
             while True:
@@ -161,25 +165,28 @@ class StudentProcess:
                     return
                 if self.proc.poll() is not None:
                     return  # the read sees EOF
-                if self.cpu_time() - start_cpu > deadline_cpu:
+                if self.cpu_time() - self.budget_start > deadline_cpu:
                     raise CheckTimeout(f"your code used more than {deadline_cpu:g} s of CPU time")
                 if time.monotonic() - start_wall > wall_s:
                     raise CheckTimeout(f"no answer after {wall_s:g} s of wall time (the backstop)")
 
         return wire.read_frame(self.ans, wait)
 
-    def call(self, name: str, args: tuple, kwargs: dict, wall_s: float):
+    def call(self, name: str, calls: list[tuple[tuple, dict]], wall_s: float) -> list:
+        """Call the student's ``name`` once per ``(args, kwargs)``, in order, in one round trip; the
+        answers. The student's first exception is raised (the later calls are not made)."""
         self.ensure()
         enc = wire.Encoder(self.cache)
-        header = {"op": "call", "fn": name, "args": enc.value(list(args)), "kwargs": enc.value(kwargs),
+        header = {"op": "call", "fn": name, "calls": [{"args": enc.value(list(a)), "kwargs": enc.value(k)} for a, k in calls],
                   "evict": self.cache.take_evicted()}
-        used = self.cpu_time() - self.budget_start
-        left = self.check_budget - used
-        if left <= 0:
-            raise CheckTimeout(f"your code used more than {self.check_budget:g} s of CPU time in this check")
+        now = time.monotonic()
+        if now - self._cpu_read_at > 0.05:  # a /proc read at most every 50 ms of calls
+            self._cpu_read_at = now
+            if self.cpu_time() - self.budget_start > self.check_budget:
+                raise CheckTimeout(f"your code used more than {self.check_budget:g} s of CPU time in this check")
         try:
             wire.write_frame(self.req, header, enc.payload)
-            answer, payload = self._read(deadline_cpu=left, wall_s=wall_s)
+            answer, payload = self._read(deadline_cpu=self.check_budget, wall_s=wall_s)
         except CheckTimeout as err:
             self.stop()
             raise CheckTimeout(f"{err} in this check (an infinite loop?)") from None
@@ -189,7 +196,7 @@ class StudentProcess:
             self.stop()
             raise StudentError(f"your function's answer could not be read ({err})") from None
         try:
-            return _judge_answer(answer, payload, enc)
+            return _judge_answer(answer, payload, enc, len(calls))
         except (wire.WireError, KeyError, TypeError, ValueError, RuntimeError) as err:
             raise StudentError(f"your function's answer could not be read ({type(err).__name__}: {err})") from None
 
@@ -223,7 +230,7 @@ def _student_env(workdir: str) -> dict[str, str]:
 
 # --------------------------------------------------------------------------- judging an answer
 
-def _judge_answer(answer: dict, payload: bytes, enc: wire.Encoder):
+def _judge_answer(answer: dict, payload: bytes, enc: wire.Encoder, n_calls: int) -> list:
     dec = wire.AnswerDecoder(payload, enc.refs)
     states = answer.get("state") or {}
     if not isinstance(states, dict):
@@ -240,11 +247,15 @@ def _judge_answer(answer: dict, payload: bytes, enc: wire.Encoder):
         if kind == "NotImplementedError":
             raise NotImplementedError(message)
         raise StudentError(f"{kind}: {message}".strip().rstrip(":"), line)
-    return _rebuild(answer.get("value"), dec, enc)
+    values = answer.get("values")
+    if not isinstance(values, list) or len(values) != n_calls:
+        raise wire.WireError("not one answer per call")
+    return [_rebuild(v, dec, enc) for v in values]
 
 
 def _rebuild(node, dec: wire.AnswerDecoder, enc: wire.Encoder):
     """The returned value; a scalar loss with gradients becomes a tensor wired to the judge's leaves."""
+    torch = torch_if_loaded()
     if isinstance(node, dict) and node.get("t") == "tensor" and "vjp" in node:
         value = dec.value({k: v for k, v in node.items() if k != "vjp"})
         vjp = node["vjp"]
@@ -272,6 +283,7 @@ def _rebuild(node, dec: wire.AnswerDecoder, enc: wire.Encoder):
 
 def _apply_state(obj, st: dict, dec: wire.AnswerDecoder, enc: wire.Encoder) -> None:
     """Put what the student's call did to an argument into the judge's own object."""
+    torch = torch_if_loaded()
     if isinstance(obj, np.ndarray):
         if "v" in st:
             new = dec.value({"t": "nd", **st["v"]})
@@ -297,6 +309,7 @@ def _apply_state(obj, st: dict, dec: wire.AnswerDecoder, enc: wire.Encoder) -> N
 
 
 def _apply_tensor(obj: torch.Tensor, st: dict, dec: wire.AnswerDecoder) -> None:
+    torch = torch_if_loaded()
     if "v" in st:
         new = dec.tensor(st["v"])
         if new.shape == obj.shape:
@@ -321,6 +334,7 @@ def _apply_tensor(obj: torch.Tensor, st: dict, dec: wire.AnswerDecoder) -> None:
 
 
 def _apply_module(m: torch.nn.Module, st: dict, dec: wire.AnswerDecoder, enc: wire.Encoder) -> None:
+    torch = torch_if_loaded()
     params = st.get("params") or {}
     for name, change in params.items():
         if name not in m._parameters or not isinstance(change, dict):
@@ -360,6 +374,7 @@ def _apply_module(m: torch.nn.Module, st: dict, dec: wire.AnswerDecoder, enc: wi
 
 def show(value, limit: int = 60) -> str:
     """A short, student-readable rendering of a value (no memory addresses)."""
+    torch = torch_if_loaded()
     if isinstance(value, torch.nn.Module):
         text = type(value).__name__
     elif isinstance(value, torch.Tensor):
@@ -386,15 +401,25 @@ class RemoteFunction:
         self.student, self.name, self.log, self.wall_s = student, name, log, wall_s
 
     def __call__(self, *args, **kwargs):
+        return self.map([args], [kwargs])[0]
+
+    def map(self, arg_tuples, kwarg_dicts=None) -> list:
+        """The answers of one call per argument tuple, made in order in one round trip (see
+        :func:`grader.checks.calls`)."""
+        arg_tuples = [tuple(a) for a in arg_tuples]
+        kwarg_dicts = [{} for _ in arg_tuples] if kwarg_dicts is None else list(kwarg_dicts)
+        if not arg_tuples:
+            return []
+        args, kwargs = arg_tuples[-1], kwarg_dicts[-1]
         call = f"{self.name}({', '.join([show(a) for a in args] + [f'{k}={show(v)}' for k, v in kwargs.items()])})"
         try:
-            out = self.student.call(self.name, args, kwargs, wall_s=self.wall_s())
+            out = self.student.call(self.name, list(zip(arg_tuples, kwarg_dicts)), wall_s=self.wall_s())
         except NotImplementedError:
             raise
         except StudentError as err:
-            self.log.append(f"{call} raised {err}")
+            self.log.append(f"{call} raised {err}" if len(arg_tuples) == 1 else f"one of {len(arg_tuples)} calls raised {err}")
             raise
-        self.log.append(f"{call} returned {show(out)}")
+        self.log.append(f"{call} returned {show(out[-1])}")
         return out
 
 

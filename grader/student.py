@@ -125,8 +125,9 @@ def _load(job: dict) -> dict:
 
 
 def _scalar_losses(value, found: list) -> None:
-    import torch
-
+    torch = sys.modules.get("torch")
+    if torch is None:
+        return
     if isinstance(value, torch.Tensor):
         if value.ndim == 0 and value.requires_grad and value.grad_fn is not None:
             found.append(value)
@@ -140,52 +141,65 @@ MODULE_CACHE: dict = {}  # key -> a module the judge sent before, in preorder (s
 
 def serve_call(fn, header: dict, payload: bytes, filename: str) -> tuple[dict, list[bytes]]:
     import numpy as np
-    import torch
 
     from grader import wire
 
     for key in header.get("evict", []):
         MODULE_CACHE.pop(key, None)
     dec = wire.TrustedDecoder(payload, MODULE_CACHE)
-    args = dec.value(header["args"])
-    kwargs = dec.value(header["kwargs"])
+    requests = [(dec.value(c["args"]), dec.value(c["kwargs"])) for c in header["calls"]]
+    torch = wire.torch_if_loaded()  # imported by now if any tensor or network came in
     snapshots = _snapshot(dec)
     calls = _record_calls(dec)
-    try:
-        out = fn(*args, **kwargs)
-    except BaseException as exc:  # noqa: BLE001 -- the student's exception is the answer
-        out, error = None, _error(exc, filename)
-    else:
-        error = None
     enc = wire.AnswerEncoder({id(o): r for r, o in dec.refs.items()})
-    vjps = {}
-    if error is None:
-        losses: list = []
-        _scalar_losses(out, losses)
-        leaves = {r: t for r, t in dec.refs.items() if isinstance(t, torch.Tensor) and t.requires_grad and t.is_leaf}
-        for loss in losses:
-            before = {r: t.grad for r, t in leaves.items()}
-            for t in leaves.values():
-                t.grad = None
-            try:
-                loss.backward(retain_graph=True)
-            except BaseException as exc:  # noqa: BLE001
-                error = _error(exc, filename)
-                break
-            vjps[id(loss)] = {str(r): enc.tensor_data(t.grad) for r, t in leaves.items() if t.grad is not None}
-            for r, t in leaves.items():
-                t.grad = before[r]
+    leaves = {r: t for r, t in dec.refs.items() if isinstance(t, torch.Tensor) and t.requires_grad and t.is_leaf}
+    results, error = [], None
+    for args, kwargs in requests:  # in order; the first exception ends the batch
+        try:
+            out = fn(*args, **kwargs)
+        except BaseException as exc:  # noqa: BLE001 -- the student's exception is the answer
+            error = _error(exc, filename)
+            break
+        error = _backward(out, leaves, filename, enc)
+        if error is not None:
+            break
+        results.append(out)
     answer = {"ok": error is None, "error": error}
     try:
-        answer["value"] = enc.value(out) if error is None else None
-        if error is None:
-            _attach_vjps(answer["value"], out, vjps)
+        values = []
+        for out in results:
+            node = enc.value(out)
+            _attach_vjps(node, out, _VJPS)
+            values.append(node)
+        answer["values"] = values
         answer["state"] = _states(dec, enc, snapshots, calls, np, torch)
     except BaseException as exc:  # noqa: BLE001 -- e.g. a tensor subclass that cannot be read
         answer = {"ok": False, "error": {"type": "AnswerError", "message": f"the answer could not be sent: {exc}"[:ERROR_CHARS],
                                           "line": None}}
         enc = wire.AnswerEncoder({})
     return answer, enc.payload
+
+
+_VJPS: dict = {}  # id(returned loss) -> {leaf ref: gradient}, for the answer being built
+
+
+def _backward(out, leaves: dict, filename: str, enc) -> dict | None:
+    """For each scalar loss in ``out``: the gradient it sends to every leaf argument (the leaves'
+    own ``.grad`` is left as the student's function left it). The error, if backward raised."""
+    losses: list = []
+    _scalar_losses(out, losses)
+    for loss in losses:
+        before = {r: t.grad for r, t in leaves.items()}
+        for t in leaves.values():
+            t.grad = None
+        try:
+            loss.backward(retain_graph=True)
+        except BaseException as exc:  # noqa: BLE001
+            return _error(exc, filename)
+        _VJPS[id(loss)] = {str(r): enc.tensor_data(t.grad) for r, t in leaves.items() if t.grad is not None}
+        for r, t in leaves.items():
+            t.grad = before[r]
+    return None
 
 
 def _attach_vjps(node, value, vjps: dict) -> None:
@@ -200,7 +214,10 @@ def _attach_vjps(node, value, vjps: dict) -> None:
 
 def _snapshot(dec) -> dict:
     import numpy as np
-    import torch
+
+    from grader.wire import torch_if_loaded
+
+    torch = torch_if_loaded()
 
     snap = {}
     for r, o in dec.refs.items():
@@ -235,7 +252,8 @@ def _states(dec, enc, snap, calls, np, torch) -> dict:
     for r, o in dec.refs.items():
         st: dict = {}
         if isinstance(o, np.ndarray):
-            if o.shape != snap[r].shape or not np.array_equal(o, snap[r], equal_nan=True):
+            before = snap[r]
+            if o.shape != before.shape or o.dtype != before.dtype or o.tobytes() != before.tobytes():
                 st["v"] = enc.array(o)
         elif isinstance(o, torch.Tensor):
             values, rg, grad = snap[r]
@@ -306,6 +324,7 @@ def main() -> None:
             break
         target = namespace.get(header.get("fn", ""))
         answer, blobs = serve_call(target, header, payload, filename)
+        _VJPS.clear()
         wire.write_frame(ANSWERS_FD, answer, blobs)
     sys.stdout.flush()
     os._exit(0)

@@ -38,6 +38,22 @@ _HEAD = struct.Struct("<II")
 _DTYPE_NAMES = {np.dtype(n): n for n in DTYPES}
 
 
+class _Never:
+    """Nothing is an instance of it: the stand-in for torch's types while torch is not imported."""
+
+
+_NO_TORCH = type("NoTorch", (), {"Tensor": _Never, "Generator": _Never, "bfloat16": None,
+                                 "nn": type("nn", (), {"Module": _Never, "Parameter": _Never})})
+
+
+def torch_if_loaded():
+    """torch if this process has imported it, else a stand-in whose types match nothing: a process
+    that never saw a tensor (notebooks 01-02) need not pay for importing torch."""
+    import sys
+
+    return sys.modules.get("torch") or _NO_TORCH
+
+
 class WireError(ValueError):
     """A frame or a value that does not follow the protocol."""
 
@@ -115,6 +131,7 @@ class Encoder:
         self.refs: list[object] = []
         self._ids: dict[int, int] = {}
         self.cache = cache
+        self.torch = torch_if_loaded()
 
     def blob(self, arr: np.ndarray) -> list[int]:
         data = np.ascontiguousarray(arr).tobytes()
@@ -146,7 +163,9 @@ class Encoder:
         return self.array(t.cpu().contiguous().numpy())
 
     def value(self, v, depth: int = 0):
-        import torch
+        if depth == 0:
+            self.torch = torch_if_loaded()
+        torch = self.torch
 
         if depth > MAX_DEPTH:
             raise WireError("value nested too deeply")
@@ -173,7 +192,7 @@ class Encoder:
         raise WireError(f"cannot send a {type(v).__name__} to the student process")
 
     def _mutable(self, v, depth: int) -> dict:
-        import torch
+        torch = self.torch
 
         if isinstance(v, np.ndarray):
             return {"t": "nd", **self.array(v)}
@@ -345,8 +364,6 @@ class TrustedDecoder:
         self.hooked: set[int] = set()  # module refs whose calls the judge records
 
     def value(self, node):
-        import torch
-
         if node is None or isinstance(node, (bool, int, str, float)):
             return node
         t = node["t"]
@@ -373,11 +390,15 @@ class TrustedDecoder:
         elif t == "tensor":
             obj = _tensor(node, self.payload).requires_grad_(node["rg"])
         elif t == "param":
+            import torch
+
             obj = torch.nn.Parameter(_tensor(node, self.payload), requires_grad=node["rg"])
         elif t == "nprng":
             obj = np.random.Generator(getattr(np.random, node["cls"])())
             obj.bit_generator.state = node["state"]
         elif t == "torchrng":
+            import torch
+
             obj = torch.Generator()
             obj.set_state(_tensor(node, self.payload))
         elif t == "module":
@@ -476,7 +497,9 @@ class AnswerEncoder(Encoder):
         self.known = known  # id(object in the student process) -> reference number
 
     def value(self, v, depth: int = 0):
-        import torch
+        if depth == 0:
+            self.torch = torch_if_loaded()
+        torch = self.torch
 
         if depth > MAX_DEPTH:
             return {"t": "opaque", "type": "deeply_nested"}
@@ -515,8 +538,6 @@ class AnswerDecoder:
         self._nodes = 0
 
     def value(self, node, depth: int = 0):
-        import torch
-
         self._nodes += 1
         if depth > MAX_DEPTH + 2 or self._nodes > 200_000:
             raise WireError("answer too large or too deeply nested")

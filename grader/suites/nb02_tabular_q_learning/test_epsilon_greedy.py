@@ -7,7 +7,7 @@ p = 0.5), so a correct answer fails with probability < 1e-6 whatever the seed.
 
 import numpy as np
 
-from grader.checks import Hint, check
+from grader.checks import Hint, calls, check
 
 N = 20_000
 
@@ -15,15 +15,17 @@ N = 20_000
 def _draw(submission, q, epsilon, seed, n=N):
     rng = np.random.default_rng(seed)
     q = np.asarray(q, dtype=float)
-    actions = [_action(submission, q, epsilon, rng) for _ in range(n)]
+    actions = _actions(submission, q, epsilon, rng, n)
     return np.bincount(actions, minlength=len(q)) / n
 
 
-def _action(submission, q, epsilon, rng) -> int:
-    a = submission.epsilon_greedy(q.copy(), epsilon, rng)
-    if not isinstance(a, (int, np.integer)) or not 0 <= a < len(q):
-        raise Hint(f"returned {a!r}; expected an int action index in [0, {len(q)})")
-    return int(a)
+def _actions(submission, q, epsilon, rng, n: int) -> list[int]:
+    """``n`` actions drawn one call at a time from the same rng (each call on a fresh copy of q)."""
+    out = calls(submission.epsilon_greedy, [(q.copy(), epsilon, rng) for _ in range(n)])
+    for a in out:
+        if not isinstance(a, (int, np.integer)) or not 0 <= a < len(q):
+            raise Hint(f"returned {a!r}; expected an int action index in [0, {len(q)})")
+    return [int(a) for a in out]
 
 
 def _close(freq, expected):
@@ -66,8 +68,7 @@ def test_ties_broken_at_random(submission):
                "check counts once those actions are epsilon-greedy).")
 def test_uses_the_given_rng(submission):
     q = np.array([1.0, 1.0, 0.5, 0.0])
-    runs = [[_action(submission, q, 0.5, rng) for _ in range(200)]
-            for rng in (np.random.default_rng(7), np.random.default_rng(7))]
+    runs = [_actions(submission, q, 0.5, rng, 200) for rng in (np.random.default_rng(7), np.random.default_rng(7))]
     assert runs[0] == runs[1]
     # the same actions from the same seed count only if they are epsilon-greedy: with epsilon = 0.5 each action
     # is explored 12.5% of the time, and the two greedy ones take 75% of the choices (5 standard deviations: 0.6-0.9)

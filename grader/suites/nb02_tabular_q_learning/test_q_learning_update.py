@@ -70,6 +70,7 @@ def test_matches_reference_on_random_transitions(submission, reference):
                "episodes), your update should make the greedy policy walk the optimal path along the "
                "cliff (return -13) for most seeds.")
 def test_learns_optimal_cliff_path(submission, reference):
-    returns = cliff_greedy_returns(submission.q_learning_update, reference.epsilon_greedy, sarsa=False)
-    wins = sum(g == -13 for g in returns)
-    assert wins >= 3, f"optimal on {wins}/5 seeds"
+    won = lambda g: g == -13  # noqa: E731
+    returns = cliff_greedy_returns(submission.q_learning_update, reference.epsilon_greedy, sarsa=False, won=won)
+    wins = sum(map(won, returns))
+    assert wins >= 3, f"optimal on {wins} of the {len(returns)} seeds run (3 of 5 needed)"

@@ -61,6 +61,7 @@ def test_matches_reference_on_random_transitions(submission, reference):
                "episodes), SARSA should learn a path to the goal that keeps away from the cliff edge "
                "(greedy return -15 or -17, not -13) for most seeds.")
 def test_learns_safe_cliff_path(submission, reference):
-    returns = cliff_greedy_returns(submission.sarsa_update, reference.epsilon_greedy, sarsa=True)
-    wins = sum(-17 <= g < -13 for g in returns)
-    assert wins >= 3, f"safe path on {wins}/5 seeds"
+    won = lambda g: -17 <= g < -13  # noqa: E731
+    returns = cliff_greedy_returns(submission.sarsa_update, reference.epsilon_greedy, sarsa=True, won=won)
+    wins = sum(map(won, returns))
+    assert wins >= 3, f"safe path on {wins} of the {len(returns)} seeds run (3 of 5 needed)"

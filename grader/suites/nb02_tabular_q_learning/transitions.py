@@ -7,15 +7,19 @@ from course.tabular import TDConfig, Transition, greedy_return, run_td_control
 from grader.checks import Hint
 
 
-def cliff_greedy_returns(update, act, *, sarsa: bool, n_seeds: int = 5) -> list[float]:
+def cliff_greedy_returns(update, act, *, sarsa: bool, won, n_seeds: int = 5, need: int = 3) -> list[float]:
     """Greedy return on CliffWalking after 500 training episodes (Sutton & Barto's
-    Example 6.6 set-up: alpha 0.5, epsilon 0.1), one per seed."""
-    returns = []
+    Example 6.6 set-up: alpha 0.5, epsilon 0.1), one per seed, seed after seed until ``need`` of
+    ``n_seeds`` runs satisfy ``won(return)`` or can no longer."""
+    returns: list[float] = []
     for seed in range(n_seeds):
         env = make_env("CliffWalking-v1", seed=seed, max_episode_steps=200)
         result = run_td_control(env, update, act, TDConfig(n_episodes=500), sarsa=sarsa, seed=seed,
                                 show_progress=False)
         returns.append(greedy_return(env, result.Q))
+        wins = sum(map(won, returns))
+        if wins >= need or wins + n_seeds - len(returns) < need:
+            break
     return returns
 
 

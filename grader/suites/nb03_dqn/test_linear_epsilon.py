@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from grader.checks import Hint, check
+from grader.checks import Hint, calls, check
 from grader.suites.nb03_dqn.batches import as_epsilon
 
 # (eps_start, eps_end, decay_steps): the course default, and decay lengths that do not divide the steps
@@ -10,10 +10,20 @@ SCHEDULES = [(1.0, 0.05, 10_000), (1.0, 0.1, 7), (0.5, 0.02, 3), (0.9, 0.0, 1_00
 
 
 def _eps(submission, step, start, end, decay):
-    eps = as_epsilon(submission.linear_epsilon(step, start, end, decay))
+    return _finite(submission.linear_epsilon(step, start, end, decay), step)
+
+
+def _finite(value, step) -> float:
+    eps = as_epsilon(value)
     if not np.isfinite(eps):
         raise Hint(f"returned {eps} at step {step}; expected a finite epsilon between eps_end and eps_start")
     return eps
+
+
+def _schedule(submission, steps, start, end, decay) -> np.ndarray:
+    """epsilon at each of ``steps``, one call each (in one round trip when graded)."""
+    outs = calls(submission.linear_epsilon, [(step, start, end, decay) for step in steps])
+    return np.array([_finite(v, step) for v, step in zip(outs, steps)])
 
 
 @check(exercise="linear_epsilon", points=1, visibility="public",
@@ -56,7 +66,7 @@ def test_flat_after_decay(submission):
                "going from eps_start (step 0) down to eps_end.")
 def test_monotone_and_bounded(submission):
     for start, end, decay in SCHEDULES:
-        values = np.array([_eps(submission, step, start, end, decay) for step in range(0, 3 * decay + 2)])
+        values = _schedule(submission, range(0, 3 * decay + 2), start, end, decay)
         assert np.all(np.diff(values) <= 1e-12), "increases"
         assert np.all((values >= end - 1e-12) & (values <= start + 1e-12)), "out of bounds"
         # a constant is monotone and bounded too: the schedule must also go from eps_start to eps_end
@@ -73,6 +83,5 @@ def test_monotone_and_bounded(submission):
 def test_matches_reference(submission, reference):
     for start, end, decay in SCHEDULES:
         steps = sorted(set(range(0, min(decay, 40) + 1)) | {1, decay // 3, decay // 2, decay - 1, decay})
-        for step in steps:
-            mine = _eps(submission, step, start, end, decay)
+        for step, mine in zip(steps, _schedule(submission, steps, start, end, decay)):
             assert abs(mine - reference.linear_epsilon(step, start, end, decay)) < 1e-9, (step, start, end, decay)

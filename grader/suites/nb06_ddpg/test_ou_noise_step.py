@@ -9,14 +9,17 @@ answer fails with probability < 1e-5 whatever its way of drawing z.
 
 import numpy as np
 
-from grader.checks import Hint, check
+from grader.checks import Hint, calls, check
 
 N = 4000
 X = np.array([1.0, -0.5, 0.0, 2.0, -1.5, 0.3])  # a different current noise in each dimension
 
 
 def _step(submission, x, theta, mu, sigma, dt, rng):
-    out = submission.ou_noise_step(x, theta, mu, sigma, dt, rng)
+    return _valid(submission.ou_noise_step(x, theta, mu, sigma, dt, rng), x)
+
+
+def _valid(out, x):
     out = np.asarray(out, dtype=float) if isinstance(out, (np.ndarray, list, tuple)) else out
     if not isinstance(out, np.ndarray) or out.shape != x.shape:
         shape = out.shape if isinstance(out, np.ndarray) else type(out).__name__
@@ -29,7 +32,8 @@ def _step(submission, x, theta, mu, sigma, dt, rng):
 
 def _steps(submission, x, theta, mu, sigma, dt, seed, n=N):
     rng = np.random.default_rng(seed)
-    return np.stack([_step(submission, x.copy(), theta, mu, sigma, dt, rng) for _ in range(n)])  # (n, act_dim)
+    outs = calls(submission.ou_noise_step, [(x.copy(), theta, mu, sigma, dt, rng) for _ in range(n)])
+    return np.stack([_valid(out, x) for out in outs])  # (n, act_dim)
 
 
 @check(exercise="ou_noise_step", points=2, visibility="public",

@@ -6,14 +6,14 @@ calls the rule with 1, 2, 3, ... (course.offpolicy.TD3Agent.update).
 
 import numpy as np
 
-from grader.checks import Hint, check
+from grader.checks import Hint, calls, check
 
 
 def _schedule(submission, policy_delay: int, n: int = 40) -> list[int]:
     """The critic updates (1..n) after which the rule says to update the actor."""
     out = []
-    for k in range(1, n + 1):
-        answer = submission.update_actor_now(k, policy_delay)
+    answers = calls(submission.update_actor_now, [(k, policy_delay) for k in range(1, n + 1)])
+    for k, answer in zip(range(1, n + 1), answers):
         if not isinstance(answer, (bool, int, np.bool_)):
             raise Hint(f"returned {type(answer).__name__}; expected a bool")
         if answer:
