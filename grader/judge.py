@@ -48,8 +48,12 @@ def main() -> None:
 
     from grader.remote import Functions, StudentProcess
 
+    if any("torch" in statement for statement in job.imports):
+        import torch  # noqa: F401 -- imported once, here, for both processes (the fork below inherits it)
     student = StudentProcess(job.exercise, job.source, job.imports, memory_mb=job.memory_mb, cpu_s=job.cpu_s)
-    student.spawn()  # it starts up while the judge imports pytest, the suite and the solutions
+    # Forked now, while this process holds nothing secret (no suite, no solutions, no records pipe:
+    # the child closes every descriptor but its own two); it starts while the judge imports the rest.
+    student.spawn(fork=True)
     try:
         import pytest
 

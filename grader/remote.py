@@ -64,7 +64,10 @@ class StudentProcess:
         self.spawn()
         return self.wait_started()
 
-    def spawn(self) -> None:
+    def spawn(self, fork: bool = False) -> None:
+        """Start the student process: a fresh interpreter, or (``fork``, only while this process
+        holds nothing secret: before the judge imports the suite or the solutions) a fork of this
+        one, which saves the interpreter's start-up and the imports already made (torch)."""
         workdir = tempfile.mkdtemp(prefix="grader-student-", dir="/tmp" if os.path.isdir("/tmp") else None)
         uid = self.job["uid"]
         if uid is not None:
@@ -82,9 +85,12 @@ class StudentProcess:
         log = open(Path(workdir) / "student.log", "wb")
         env = _student_env(workdir)
         try:
-            self.proc = subprocess.Popen(
-                [sys.executable, "-m", "grader.student", str(req_r), str(ans_w)], stdin=subprocess.DEVNULL,
-                stdout=log, stderr=log, cwd=workdir, env=env, start_new_session=True, pass_fds=(req_r, ans_w))
+            if fork:
+                self.proc = _fork_student(workdir, env, log.fileno(), req_r, ans_w)
+            else:
+                self.proc = subprocess.Popen(
+                    [sys.executable, "-m", "grader.student", str(req_r), str(ans_w)], stdin=subprocess.DEVNULL,
+                    stdout=log, stderr=log, cwd=workdir, env=env, start_new_session=True, pass_fds=(req_r, ans_w))
         finally:
             log.close()
             os.close(req_r)
@@ -217,6 +223,63 @@ class StudentProcess:
         if "MemoryError" in last:
             return "it ran out of memory"
         return f"it exited with status {code}" + (f": {last}" if last else "")
+
+
+class _Forked:
+    """The little of ``subprocess.Popen`` that the judge uses, for a forked student process."""
+
+    def __init__(self, pid: int):
+        self.pid, self.returncode = pid, None
+
+    def poll(self):
+        if self.returncode is None:
+            try:
+                pid, status = os.waitpid(self.pid, os.WNOHANG)
+            except ChildProcessError:  # reaped elsewhere
+                self.returncode = -signal.SIGKILL
+            else:
+                if pid:
+                    self.returncode = os.waitstatus_to_exitcode(status)
+        return self.returncode
+
+    def wait(self, timeout: float | None = None):
+        end = None if timeout is None else time.monotonic() + timeout
+        while self.poll() is None:
+            if end is not None and time.monotonic() > end:
+                raise subprocess.TimeoutExpired("student", timeout)
+            time.sleep(0.005)
+        return self.returncode
+
+    def kill(self) -> None:
+        try:
+            os.kill(self.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+
+
+def _fork_student(workdir: str, env: dict, log_fd: int, req_r: int, ans_w: int) -> _Forked:
+    pid = os.fork()
+    if pid:
+        return _Forked(pid)
+    try:  # the child: only its two pipes and its log stay open; then it is an ordinary student process
+        os.setsid()
+        null = os.open(os.devnull, os.O_RDONLY)
+        os.dup2(null, 0)
+        os.dup2(log_fd, 1)
+        os.dup2(log_fd, 2)
+        keep = sorted({req_r, ans_w})
+        os.closerange(3, keep[0])
+        os.closerange(keep[0] + 1, keep[1])
+        os.closerange(keep[1] + 1, os.sysconf("SC_OPEN_MAX"))
+        os.environ.clear()
+        os.environ.update(env)
+        os.chdir(workdir)
+        sys.argv = ["grader.student", str(req_r), str(ans_w)]
+        from grader import student
+
+        student.main((req_r, ans_w))
+    finally:
+        os._exit(1)
 
 
 def _student_env(workdir: str) -> dict[str, str]:

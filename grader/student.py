@@ -292,11 +292,13 @@ def _states(dec, enc, snap, calls, np, torch) -> dict:
     return out
 
 
-def main() -> None:
+def main(fds: tuple[int, int] | None = None) -> None:
+    """Serve one exercise: ``python -m grader.student REQ_FD ANS_FD``, or ``main((req, ans))`` in a
+    process the judge forked before it loaded anything secret (see ``grader.remote``)."""
     from grader import wire
 
     global REQUESTS_FD, ANSWERS_FD
-    REQUESTS_FD, ANSWERS_FD = int(sys.argv[1]), int(sys.argv[2])
+    REQUESTS_FD, ANSWERS_FD = fds if fds is not None else (int(sys.argv[1]), int(sys.argv[2]))
 
     header, _ = wire.read_frame(REQUESTS_FD)
     job = header
