@@ -21,6 +21,7 @@ type's name.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import importlib
 import json
 import math
@@ -108,6 +109,7 @@ def _class_path(obj) -> str:
     return f"{cls.__module__}:{cls.__qualname__}"
 
 
+@functools.lru_cache(maxsize=256)
 def load_class(path: str):
     module, _, name = path.partition(":")
     if not module.startswith(CLASS_PREFIXES) and module != "builtins":
