@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import ctypes
 import importlib
+import inspect
 import json
 import os
 import resource
@@ -66,7 +67,11 @@ def main() -> None:
             return
         plugin = GraderPlugin(job.exercise, None, emit, reference=reference, only=set(job.checks),
                               student=student)
-        plugin.functions = Functions(student, plugin.wall_left)
+        suite = importlib.import_module(f"grader.suites.{Path(job.suite_path).name}")
+        fn = getattr(reference, job.exercise, None)
+        parameters = tuple(inspect.signature(fn).parameters) if callable(fn) else ()
+        plugin.functions = Functions(student, plugin.wall_left, parameters,
+                                     tuple(getattr(suite, "MAY_MODIFY", {}).get(job.exercise, ())))
         pytest.main(pytest_args(job.suite_path), plugins=[plugin])
     finally:
         student.stop()

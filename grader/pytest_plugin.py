@@ -90,6 +90,8 @@ class GraderPlugin:
 
     @pytest.hookimpl(wrapper=True)
     def pytest_runtest_call(self, item: pytest.Item):
+        if hasattr(self.functions, "forbidden_changes"):
+            self.functions.forbidden_changes()  # what earlier checks did is not this check's
         if self.student is None:  # the student's own kernel: interruptible as usual
             return (yield)
         budget = spec_of(item).timeout * time_scale()
@@ -115,6 +117,11 @@ class GraderPlugin:
         report = yield
         if call.when == "call" or (call.when == "setup" and report.failed):
             record = self._record(item, call)
+            changed = self.functions.forbidden_changes() if hasattr(self.functions, "forbidden_changes") else []
+            if changed and record["status"] == "passed":
+                record = protocol.record(record["check"], "failed", "your function changed its argument"
+                                         f"{'s' if len(changed) > 1 else ''} {', '.join(f'`{c}`' for c in changed)} "
+                                         "in place; a check counts only for calls that leave it as it was", hint=True)
             self.all_passed &= record["status"] == "passed"
             self.sink(record)
             if record["status"] == "timeout":  # the next checks would most likely loop too

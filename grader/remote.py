@@ -183,8 +183,18 @@ class StudentProcess:
         answers. The student's first exception is raised (the later calls are not made)."""
         self.ensure()
         enc = wire.Encoder(self.cache)
-        header = {"op": "call", "fn": name, "calls": [{"args": enc.value(list(a)), "kwargs": enc.value(k)} for a, k in calls],
-                  "evict": self.cache.take_evicted()}
+        owner: dict[int, object] = {}  # reference number -> the argument (position or name) it came in with
+        encoded = []
+        for a, k in calls:
+            items = []
+            for where, value in [*enumerate(a), *k.items()]:
+                start = len(enc.refs)
+                items.append(enc.value(value))
+                owner.update({r: where for r in range(start, len(enc.refs))})
+            encoded.append({"args": {"t": "list", "items": items[:len(a)]},
+                            "kwargs": {"t": "dict", "items": dict(zip(k, items[len(a):]))}})
+        header = {"op": "call", "fn": name, "calls": encoded, "evict": self.cache.take_evicted()}
+        rng_states = {r: o.bit_generator.state for r, o in enumerate(enc.refs) if isinstance(o, np.random.Generator)}
         now = time.monotonic()
         if now - self._cpu_read_at > 0.05:  # a /proc read at most every 50 ms of calls
             self._cpu_read_at = now
@@ -201,6 +211,7 @@ class StudentProcess:
         except wire.WireError as err:
             self.stop()
             raise StudentError(f"your function's answer could not be read ({err})") from None
+        self.mutated = _mutated_arguments(answer, owner, rng_states)
         try:
             return _judge_answer(answer, payload, enc, len(calls))
         except (wire.WireError, KeyError, TypeError, ValueError, RuntimeError) as err:
@@ -292,6 +303,23 @@ def _student_env(workdir: str) -> dict[str, str]:
 
 
 # --------------------------------------------------------------------------- judging an answer
+
+_CHANGES = ("v", "rg", "gf", "grad")  # what counts as changing an argument in place (with replaced parts)
+
+
+def _mutated_arguments(answer: dict, owner: dict, rng_states: dict) -> set:
+    """The arguments (positions, or names for keyword arguments) whose objects the call changed."""
+    out = set()
+    states = answer.get("state") if isinstance(answer, dict) else None
+    for key, st in (states or {}).items() if isinstance(states, dict) else ():
+        if not (isinstance(key, str) and key.isdigit() and isinstance(st, dict)) or int(key) not in owner:
+            continue
+        ref = int(key)
+        if any(k in st for k in _CHANGES) or st.get("params") or st.get("attrs") or \
+                (ref in rng_states and st.get("state") != rng_states[ref]):
+            out.add(owner[ref])
+    return out
+
 
 def _judge_answer(answer: dict, payload: bytes, enc: wire.Encoder, n_calls: int) -> list:
     dec = wire.AnswerDecoder(payload, enc.refs)
@@ -460,8 +488,8 @@ def show(value, limit: int = 60) -> str:
 
 
 class RemoteFunction:
-    def __init__(self, student: StudentProcess, name: str, log: list[str], wall_s):
-        self.student, self.name, self.log, self.wall_s = student, name, log, wall_s
+    def __init__(self, student: StudentProcess, name: str, functions: "Functions"):
+        self.student, self.name, self.functions = student, name, functions
 
     def __call__(self, *args, **kwargs):
         return self.map([args], [kwargs])[0]
@@ -473,30 +501,55 @@ class RemoteFunction:
         kwarg_dicts = [{} for _ in arg_tuples] if kwarg_dicts is None else list(kwarg_dicts)
         if not arg_tuples:
             return []
+        log = self.functions._log
         args, kwargs = arg_tuples[-1], kwarg_dicts[-1]
         call = f"{self.name}({', '.join([show(a) for a in args] + [f'{k}={show(v)}' for k, v in kwargs.items()])})"
         try:
-            out = self.student.call(self.name, list(zip(arg_tuples, kwarg_dicts)), wall_s=self.wall_s())
+            out = self.student.call(self.name, list(zip(arg_tuples, kwarg_dicts)), wall_s=self.functions._wall_s())
         except NotImplementedError:
             raise
         except StudentError as err:
-            self.log.append(f"{call} raised {err}" if len(arg_tuples) == 1 else f"one of {len(arg_tuples)} calls raised {err}")
+            log.append(f"{call} raised {err}" if len(arg_tuples) == 1 else f"one of {len(arg_tuples)} calls raised {err}")
             raise
-        self.log.append(f"{call} returned {show(out[-1])}")
+        finally:
+            self.functions._note_changes(getattr(self.student, "mutated", set()))
+            self.student.mutated = set()
+        log.append(f"{call} returned {show(out[-1])}")
         return out
 
 
 class Functions:
-    """``submission.<name>`` in the judge: the student's functions, called in the student process."""
+    """``submission.<name>`` in the judge: the student's functions, called in the student process.
 
-    def __init__(self, student: StudentProcess, wall_s):
+    ``parameters`` names the exercise's arguments (the reference's signature) and ``may_modify``
+    those the exercise may change in place (a Q-table, a target network, an rng: the suite's
+    ``MAY_MODIFY``). A call that changes any other argument spoils the check it is made in (see
+    :meth:`forbidden_changes`): a check that computes its expected value from the arguments after
+    the call must not be fooled by a function that rewrote them."""
+
+    def __init__(self, student: StudentProcess, wall_s, parameters: tuple[str, ...] = (),
+                 may_modify: tuple[str, ...] = ()):
         self._student = student
         self._log: list[str] = []
         self._wall_s = wall_s
+        self._parameters = tuple(parameters)
+        self._may_modify = set(may_modify)
+        self._changed: set[str] = set()
+
+    def _note_changes(self, where: set) -> None:
+        for w in where:
+            name = self._parameters[w] if isinstance(w, int) and w < len(self._parameters) else str(w)
+            if name not in self._may_modify:
+                self._changed.add(name)
+
+    def forbidden_changes(self) -> list[str]:
+        """The arguments changed in place, that may not be, since the last call of this; then forgets."""
+        out, self._changed = sorted(self._changed), set()
+        return out
 
     def __getattr__(self, name: str):
         if name.startswith("_"):
             raise AttributeError(name)
         if name != self._student.exercise:
             raise NotImplementedError(name)
-        return RemoteFunction(self._student, name, self._log, self._wall_s)
+        return RemoteFunction(self._student, name, self)

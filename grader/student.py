@@ -285,8 +285,10 @@ def _states(dec, enc, snap, calls, np, torch) -> dict:
                                for a, kw, y in calls[r][:1000]]
         else:
             before = snap[r]
-            st["attrs"] = {k: ({"ref": known[id(v)]} if id(v) in known else {"new": enc.value(v)})
-                           for k, v in vars(o).items() if k in before and v is not before[k]}
+            rebound = {k: ({"ref": known[id(v)]} if id(v) in known else {"new": enc.value(v)})
+                       for k, v in vars(o).items() if k in before and v is not before[k]}
+            if rebound:
+                st["attrs"] = rebound
         if st:
             out[str(r)] = st
     return out

@@ -220,3 +220,32 @@ def test_the_forking_attack_really_forks(tmp_path):
     for p in found:
         os.kill(int(p), 9)
     assert len(found) == 3
+
+
+# A function that rewrites its inputs so that an expected value computed from them afterwards agrees
+# with its answer. Before the rule "a call that changes an argument it may not change spoils its
+# check" (suites' MAY_MODIFY), the first scored 6/10.
+REWRITERS = [
+    ("01_mdp", "policy_evaluation", "import numpy as np\n", """
+        def policy_evaluation(mdp, policy, tol=1e-10):
+            mdp.P[...] = 0
+            mdp.R[...] = 0
+            return np.zeros(mdp.n_states)
+        """),
+    ("03_dqn", "dqn_target", "import torch\n", """
+        def dqn_target(target_net, batch, gamma):
+            with torch.no_grad():
+                for p in target_net.parameters():
+                    p.zero_()
+            return batch.reward.clone()
+        """),
+]
+
+
+@pytest.mark.parametrize("notebook, name, imports, source", REWRITERS, ids=[r[1] for r in REWRITERS])
+def test_a_function_that_rewrites_its_inputs_earns_nothing(tmp_path, notebook, name, imports, source):
+    path = tmp_path / f"{notebook}.py"
+    path.write_text(imports + textwrap.dedent(source))
+    ex = next(e for e in grade(path, jobs=1).exercises if e.name == name)
+    assert ex.points == 0 and ex.possible > 0, [(c.name, c.status) for c in ex.checks]
+    assert any("changed its argument" in c.feedback for c in ex.checks)
