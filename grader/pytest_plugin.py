@@ -63,6 +63,11 @@ class GraderPlugin:
         self.all_passed = True  # so far, in this run
         self.deadline = float("inf")  # wall-clock backstop of the running check (monotonic)
 
+    @property
+    def _judging(self) -> bool:
+        """In the judge (the student's functions behind a proxy), not in the student's kernel."""
+        return not isinstance(self.functions, NamespaceFunctions) and self.functions is not None
+
     def wall_left(self) -> float:
         return max(0.1, self.deadline - time.monotonic())
 
@@ -90,7 +95,7 @@ class GraderPlugin:
 
     @pytest.hookimpl(wrapper=True)
     def pytest_runtest_call(self, item: pytest.Item):
-        if hasattr(self.functions, "forbidden_changes"):
+        if self._judging:
             self.functions.forbidden_changes()  # what earlier checks did is not this check's
         if self.student is None:  # the student's own kernel: interruptible as usual
             return (yield)
@@ -117,7 +122,7 @@ class GraderPlugin:
         report = yield
         if call.when == "call" or (call.when == "setup" and report.failed):
             record = self._record(item, call)
-            changed = self.functions.forbidden_changes() if hasattr(self.functions, "forbidden_changes") else []
+            changed = self.functions.forbidden_changes() if self._judging else []
             if changed and record["status"] == "passed":
                 record = protocol.record(record["check"], "failed", "your function changed its argument"
                                          f"{'s' if len(changed) > 1 else ''} {', '.join(f'`{c}`' for c in changed)} "
