@@ -37,14 +37,36 @@ def kill_tree(proc: subprocess.Popen, uid: int | None) -> None:
 
 
 def kill_uid(uid: int) -> None:
-    """Kill every process of user ``uid``: ``kill(-1, SIGKILL)`` from a process of that user
-    (which spares only itself), until none is left."""
-    for _ in range(20):
-        done = subprocess.run(["/bin/kill", "-s", "KILL", "--", "-1"], user=uid, group=uid, extra_groups=[],
-                              env={}, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL, cwd="/")
-        if done.returncode != 0:  # no process of that user was left to signal
+    """Kill every process of user ``uid`` (found in /proc; the caller is root), until none is left:
+    a child that left the process group or forks on is caught on the next pass."""
+    for _ in range(50):
+        found = [pid for pid in _pids() if _live_uid(pid) == uid]
+        if not found:
             return
+        for pid in found:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
+        time.sleep(0.01)
+
+
+def _pids() -> list[int]:
+    return [int(e) for e in os.listdir("/proc") if e.isdigit()]
+
+
+def _live_uid(pid: int) -> int | None:
+    """The real user id of a running process (None for a zombie: it is dead, its parent reaps it)."""
+    try:
+        with open(f"/proc/{pid}/status", "rb") as f:
+            for line in f:
+                if line.startswith(b"State:") and line.split()[1] in (b"Z", b"X"):
+                    return None
+                if line.startswith(b"Uid:"):
+                    return int(line.split()[1])
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
 
 
 def kill_children() -> None:
