@@ -57,7 +57,6 @@ class StudentProcess:
         self.budget_start = 0.0
         self.check_budget = float("inf")
         self._cpu_read_at = 0.0
-        self.load = None  # the first "loaded" / "load_error" / "sandbox_error" event
 
     # ----------------------------------------------------------------- life cycle
     def start(self) -> dict:
@@ -107,8 +106,6 @@ class StudentProcess:
         if not isinstance(event, dict) or event.get("event") not in ("loaded", "load_error", "sandbox_error"):
             event = {"event": "load_error", "detail": "the process that runs your code sent no start-up message "
                                                       f"({self._death('')})"}
-        if self.load is None:
-            self.load = event
         return event
 
     def alive(self) -> bool:

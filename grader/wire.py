@@ -203,7 +203,7 @@ class Encoder:
         if isinstance(v, torch.Tensor):
             return {"t": "tensor", "rg": v.requires_grad, **self.tensor_data(v)}
         if isinstance(v, np.random.Generator):
-            return {"t": "nprng", "cls": type(v.bit_generator).__name__, "state": _json_ints(v.bit_generator.state)}
+            return {"t": "nprng", "cls": type(v.bit_generator).__name__, "state": v.bit_generator.state}
         if isinstance(v, torch.Generator):
             return {"t": "torchrng", **self.tensor_data(v.get_state())}
         if isinstance(v, torch.nn.Module):
@@ -223,10 +223,6 @@ class Encoder:
                 "params": {k: self.value(p, depth + 1) for k, p in m._parameters.items()},
                 "buffers": {k: self.value(b, depth + 1) for k, b in m._buffers.items()},
                 "modules": {k: self.value(c, depth + 1) for k, c in m._modules.items()}}
-
-    @property
-    def leaves(self) -> list[int]:
-        import torch
 
         return [i for i, o in enumerate(self.refs) if isinstance(o, torch.Tensor) and o.requires_grad]
 
@@ -326,11 +322,6 @@ class ModuleCache:
     def take_evicted(self) -> list[int]:
         out, self.evicted = self.evicted, []
         return out
-
-
-def _json_ints(state):
-    """A bit generator's state: nested dicts of ints and strings (JSON keeps big ints exact)."""
-    return state
 
 
 def _array(node: dict, payload: bytes) -> np.ndarray:
