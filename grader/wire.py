@@ -224,8 +224,6 @@ class Encoder:
                 "buffers": {k: self.value(b, depth + 1) for k, b in m._buffers.items()},
                 "modules": {k: self.value(c, depth + 1) for k, c in m._modules.items()}}
 
-        return [i for i, o in enumerate(self.refs) if isinstance(o, torch.Tensor) and o.requires_grad]
-
 
 class ModuleCache:
     """The judge's memory of the modules the student process already holds, so that a learning
