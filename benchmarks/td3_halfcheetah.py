@@ -25,7 +25,8 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from course.offpolicy import LoopConfig, TD3Config, train_td3  # noqa: E402
+from course.loop import LoopConfig  # noqa: E402
+from course.offpolicy import TD3Config, train_td3  # noqa: E402
 from solutions import nb06_ddpg, nb07_td3  # noqa: E402
 
 

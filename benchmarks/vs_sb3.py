@@ -43,24 +43,20 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository: 
 from sb3_runs import (FINAL_EPISODES, FINAL_SEED_OFFSET, ZOO_TD3_PENDULUM, RunResult,  # noqa: E402
                       sb3_dqn_cartpole, sb3_td3_pendulum)
 
-from course import dqn  # noqa: E402
 from course.dqn import DQNConfig, train_dqn  # noqa: E402
-from course.envs import make_env  # noqa: E402
-from course.offpolicy import LoopConfig, TD3Config, evaluate, train_td3  # noqa: E402
+from course.loop import LoopConfig, evaluate  # noqa: E402
+from course.loop import RunResult as CourseRun  # noqa: E402
+from course.offpolicy import TD3Config, train_td3  # noqa: E402
 from solutions import nb03_dqn, nb06_ddpg, nb07_td3  # noqa: E402
 
 EVAL = dict(eval_every=1_000, eval_episodes=10)
-
-
-def _first_reaching(steps, returns, threshold) -> int | None:
-    return next((int(s) for s, r in zip(steps, returns) if r >= threshold), None)
 
 
 def course_dqn(seed: int, overrides: dict, threshold: float = 475.0) -> RunResult:
     config = replace(DQNConfig(), **EVAL, **overrides)
     r = train_dqn("CartPole-v1", nb03_dqn.dqn_target, nb03_dqn.dqn_loss, nb03_dqn.linear_epsilon, config,
                   seed=seed, show_progress=False)
-    return _as_result("CartPole-v1", seed, r, lambda env, n: dqn.evaluate(r.q_net, env, n), threshold)
+    return _as_result("CartPole-v1", seed, r, threshold)
 
 
 def course_td3(seed: int, overrides: dict, threshold: float = -200.0) -> RunResult:
@@ -69,20 +65,15 @@ def course_td3(seed: int, overrides: dict, threshold: float = -200.0) -> RunResu
                   delay_rule=nb07_td3.update_actor_now, actor_loss=nb06_ddpg.ddpg_actor_loss,
                   soft_update=nb06_ddpg.soft_update, config=replace(TD3Config(), **overrides), loop=loop,
                   seed=seed, show_progress=False)
-    return _as_result("Pendulum-v1", seed, r, lambda env, n: evaluate(r.agent, env, n), threshold)
+    return _as_result("Pendulum-v1", seed, r, threshold)
 
 
-def _as_result(env_id, seed, run, evaluate_policy, threshold) -> RunResult:
-    """A course run (DQNResult or offpolicy.RunResult) in sb3_runs' format; ``evaluate_policy(env,
-    n_episodes)`` is the run's deterministic policy's mean return."""
-    steps, returns = list(run.eval_steps), list(run.eval_returns)
-    reached = _first_reaching(steps, returns, threshold)
-    seconds = None if reached is None else run.eval_clock[steps.index(reached)]
-    final_env = make_env(env_id, seed=seed + FINAL_SEED_OFFSET)
-    final_100 = evaluate_policy(final_env, FINAL_EPISODES)
-    final_env.close()
-    return RunResult("course", seed, reached, seconds, float(returns[-1]), run.train_seconds,
-                     list(zip(map(int, steps), map(float, returns))), final_100)
+def _as_result(env_id: str, seed: int, run: CourseRun, threshold: float) -> RunResult:
+    """A course run in sb3_runs' format, with its policy's final 100-episode return."""
+    final_100 = evaluate(run.agent.policy, env_id, FINAL_EPISODES, seed=seed + FINAL_SEED_OFFSET)
+    return RunResult("course", seed, run.first_step_above(threshold), run.seconds_to(threshold),
+                     float(run.eval_returns[-1]), run.train_seconds,
+                     list(zip(map(int, run.eval_steps), map(float, run.eval_returns))), final_100)
 
 
 def _override(text: str) -> tuple[str, object]:

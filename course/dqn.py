@@ -1,6 +1,6 @@
-"""Deep Q-learning: one training loop for DQN and Double DQN.
+"""Deep Q-learning: DQN and Double DQN as an agent of the replay loop (:mod:`course.loop`).
 
-The loop owns the plumbing (environment, replay buffer, networks, optimiser,
+The course owns the plumbing (environment, replay buffer, networks, optimiser,
 target-network copies, evaluation); the student supplies the holes:
 
 * ``epsilon(step, eps_start, eps_end, decay_steps) -> float`` -- the exploration schedule;
@@ -9,29 +9,27 @@ target-network copies, evaluation); the student supplies the holes:
   (``config.double=True``);
 * ``loss(q_net, batch, y) -> scalar`` -- the regression of Q(s, a) on y.
 
-Every ``train_every`` environment steps the loop samples a mini-batch, computes
-``y`` and the loss, and takes one gradient step on the online network; every
-``target_update_every`` steps it copies the online weights into the target
-network (a hard update). Evaluation runs the greedy policy on a separate,
-separately seeded environment, and its time is kept off the training clock.
+Every ``train_every`` environment steps the loop samples a mini-batch; the agent
+computes ``y`` and the loss and takes one gradient step on the online network,
+and after every ``target_update_every`` gradient steps it copies the online
+weights into the target network (a hard update; Mnih et al. 2015 count this
+period C in parameter updates too). Evaluation runs the greedy policy.
 """
 
 from __future__ import annotations
 
 import copy
-import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
+import gymnasium as gym
 import numpy as np
 import torch
 
-from course.envs import make_env
+from course.envs import spaces
+from course.loop import LoopConfig, RunResult, run_off_policy
 from course.networks import QNetwork, as_tensor
-from course.progress import progress
-from course.replay import ReplayBuffer
-
-EVAL_SEED_OFFSET = 10_000  # evaluation environments are seeded with seed + this
+from course.replay import Batch
 
 
 @dataclass(frozen=True)
@@ -47,7 +45,7 @@ class DQNConfig:
     learning_starts: int = 1_000  # random actions and no updates before this step
     train_every: int = 1  # env steps between training rounds
     gradient_steps: int = 1  # gradient steps per training round
-    target_update_every: int = 100  # env steps between hard copies into the target network
+    target_update_every: int = 100  # gradient steps between hard copies into the target network
     eps_start: float = 1.0
     eps_end: float = 0.05
     eps_decay_steps: int = 10_000
@@ -57,113 +55,64 @@ class DQNConfig:
     eval_episodes: int = 5
     stop_at: float | None = None  # stop once a mean evaluation return reaches this value
 
+    def loop(self) -> LoopConfig:
+        """The replay loop's share of these settings."""
+        return LoopConfig(total_steps=self.total_steps, buffer_size=self.buffer_size, batch_size=self.batch_size,
+                          learning_starts=self.learning_starts, train_every=self.train_every,
+                          gradient_steps=self.gradient_steps, eval_every=self.eval_every,
+                          eval_episodes=self.eval_episodes, stop_at=self.stop_at)
 
-@dataclass
-class DQNResult:
-    q_net: QNetwork
-    episode_returns: np.ndarray  # undiscounted return of each training episode
-    episode_ends: np.ndarray  # environment step at which each training episode ended
-    eval_steps: np.ndarray  # environment step of each evaluation
-    eval_returns: np.ndarray  # mean greedy return at each evaluation
-    train_seconds: float  # wall time of training, evaluations excluded
-    solved_step: int | None = None  # first evaluation step whose return reached config.stop_at
-    solved_seconds: float | None = None  # training wall time until then
-    losses: list[float] = field(default_factory=list)  # one per gradient step
-    eval_clock: list[float] = field(default_factory=list)  # training seconds at each evaluation
 
-    def returns_on_grid(self, grid: np.ndarray) -> np.ndarray:
-        """Training-episode returns as a step function of environment steps, read at ``grid``
-        (the return of the last episode finished by then; 0 before the first one)."""
-        idx = np.searchsorted(self.episode_ends, grid, side="right") - 1
-        return np.where(idx >= 0, self.episode_returns[np.maximum(idx, 0)], 0.0)
+class DQNAgent:
+    """DQN (or Double DQN) built from the student's three functions; a :class:`course.loop.Agent`."""
+
+    def __init__(self, observation_space: gym.spaces.Box, action_space: gym.spaces.Discrete, *,
+                 target: Callable, loss: Callable, epsilon: Callable, config: DQNConfig = DQNConfig(),
+                 seed: int = 0):
+        torch.manual_seed(seed)
+        self.config, self.n_actions = config, int(action_space.n)
+        self.target_fn, self.loss_fn, self.epsilon_fn = target, loss, epsilon
+        self.q_net = QNetwork(observation_space.shape[0], self.n_actions, config.hidden)
+        self.target_net = copy.deepcopy(self.q_net).requires_grad_(False)
+        self.optimizer = torch.optim.Adam(self.q_net.parameters(), lr=config.lr, fused=True)  # fused: 3x cheaper on a CPU
+        self.rng = np.random.default_rng(seed)  # exploration; the loop's warm-up draws from it too
+        self.n_updates = 0
+
+    def act(self, obs: np.ndarray, step: int) -> int:
+        c = self.config
+        eps = float(self.epsilon_fn(step, c.eps_start, c.eps_end, c.eps_decay_steps))
+        if self.rng.random() < eps:
+            return int(self.rng.integers(self.n_actions))
+        return self.policy(obs)
+
+    @torch.no_grad()
+    def policy(self, obs: np.ndarray) -> int:
+        return int(self.q_net(as_tensor(obs)).argmax())
+
+    def update(self, batch: Batch) -> dict[str, float]:
+        c = self.config
+        y = self.target_fn(self.q_net, self.target_net, batch, c.gamma) if c.double \
+            else self.target_fn(self.target_net, batch, c.gamma)
+        loss = self.loss_fn(self.q_net, batch, y)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if c.max_grad_norm is not None:
+            torch.nn.utils.clip_grad_norm_(self.q_net.parameters(), c.max_grad_norm)
+        self.optimizer.step()
+        self.n_updates += 1
+        if self.n_updates % c.target_update_every == 0:
+            self.target_net.load_state_dict(self.q_net.state_dict())  # hard update
+        return {"loss": loss.item()}
+
+    def episode_start(self) -> None:
+        pass
 
 
 def train_dqn(env_id: str, target: Callable, loss: Callable, epsilon: Callable,
               config: DQNConfig = DQNConfig(), *, seed: int = 0, show_progress: bool = True,
-              desc: str | None = None) -> DQNResult:
-    """Train a Q-network on ``env_id`` with the student's ``target``, ``loss`` and ``epsilon``."""
-    torch.manual_seed(seed)
-    rng = np.random.default_rng(seed)
-    env = make_env(env_id, seed=seed)
-    eval_env = make_env(env_id, seed=seed + EVAL_SEED_OFFSET)
-    obs_dim, n_actions = env.observation_space.shape[0], env.action_space.n
-    q_net = QNetwork(obs_dim, n_actions, config.hidden)
-    target_net = copy.deepcopy(q_net).requires_grad_(False)
-    optimizer = torch.optim.Adam(q_net.parameters(), lr=config.lr, fused=True)  # fused: 3x cheaper on a CPU
-    buffer = ReplayBuffer(config.buffer_size, obs_dim, seed=seed)
-
-    returns, ends, eval_steps, eval_returns, eval_clock, losses = [], [], [], [], [], []
-    solved_step = solved_seconds = None
-    train_seconds, ep_return = 0.0, 0.0
-    obs, _ = env.reset()
-    steps = range(1, config.total_steps + 1)
-    if show_progress:
-        steps = progress(steps, desc=desc or ("Double DQN" if config.double else "DQN"))
-    clock = time.perf_counter()
-    for step in steps:
-        eps = float(epsilon(step, config.eps_start, config.eps_end, config.eps_decay_steps))
-        if step <= config.learning_starts or rng.random() < eps:
-            action = int(rng.integers(n_actions))
-        else:
-            action = greedy_action(q_net, obs)
-        next_obs, reward, terminated, truncated, _ = env.step(action)
-        buffer.add(obs, action, reward, next_obs, terminated, truncated)
-        ep_return += reward
-        obs = next_obs
-        if terminated or truncated:
-            returns.append(ep_return)
-            ends.append(step)
-            ep_return = 0.0
-            obs, _ = env.reset()
-
-        if step > config.learning_starts and step % config.train_every == 0:
-            for _ in range(config.gradient_steps):
-                batch = buffer.sample(config.batch_size)
-                y = target(q_net, target_net, batch, config.gamma) if config.double \
-                    else target(target_net, batch, config.gamma)
-                value = loss(q_net, batch, y)
-                optimizer.zero_grad(set_to_none=True)
-                value.backward()
-                if config.max_grad_norm is not None:
-                    torch.nn.utils.clip_grad_norm_(q_net.parameters(), config.max_grad_norm)
-                optimizer.step()
-                losses.append(value.item())
-        if step % config.target_update_every == 0:
-            target_net.load_state_dict(q_net.state_dict())  # hard update
-
-        if step % config.eval_every == 0 or step == config.total_steps:
-            train_seconds += time.perf_counter() - clock
-            score = evaluate(q_net, eval_env, config.eval_episodes)
-            eval_steps.append(step)
-            eval_returns.append(score)
-            eval_clock.append(train_seconds)
-            if show_progress:
-                steps.set_postfix(eval_return=f"{score:.0f}", eps=f"{eps:.2f}")
-            clock = time.perf_counter()
-            if config.stop_at is not None and score >= config.stop_at and solved_step is None:
-                solved_step, solved_seconds = step, train_seconds
-                break
-    else:
-        train_seconds += time.perf_counter() - clock
-    env.close()
-    eval_env.close()
-    return DQNResult(q_net, np.array(returns), np.array(ends, dtype=np.int64), np.array(eval_steps),
-                     np.array(eval_returns), train_seconds, solved_step, solved_seconds, losses, eval_clock)
-
-
-@torch.no_grad()
-def greedy_action(q_net: QNetwork, obs: np.ndarray) -> int:
-    return int(q_net(as_tensor(obs)).argmax())
-
-
-def evaluate(q_net: QNetwork, env, n_episodes: int) -> float:
-    """Mean undiscounted return of the greedy policy over ``n_episodes`` episodes."""
-    total = 0.0
-    for _ in range(n_episodes):
-        obs, _ = env.reset()
-        done = False
-        while not done:
-            obs, reward, terminated, truncated, _ = env.step(greedy_action(q_net, obs))
-            total += reward
-            done = terminated or truncated
-    return total / n_episodes
+              desc: str | None = None) -> RunResult:
+    """Train a Q-network on ``env_id`` with the student's ``target``, ``loss`` and ``epsilon``;
+    the trained network is ``result.agent.q_net``, the losses ``result.logs["loss"]``."""
+    agent = DQNAgent(*spaces(env_id), target=target, loss=loss, epsilon=epsilon, config=config, seed=seed)
+    return run_off_policy(env_id, agent, config.loop(), seed=seed, rng=agent.rng, show_progress=show_progress,
+                          desc=desc or ("Double DQN" if config.double else "DQN"))

@@ -87,3 +87,12 @@ def set_sim_state(env: gym.Env, state) -> np.ndarray:
         inner.state = state.copy()
         inner.last_u = None
     return inner._get_obs()
+
+
+def spaces(env_id: str, **env_kwargs: Any) -> tuple[gym.Space, gym.Space]:
+    """``(observation_space, action_space)`` of an environment, without keeping it."""
+    env = make_env(env_id, **env_kwargs)
+    try:
+        return env.observation_space, env.action_space
+    finally:
+        env.close()

@@ -5,7 +5,7 @@ and then draws states ``s`` from the replay buffer and compares, on the same
 states,
 
 * the **estimate**: the critic's value of the current policy, ``Q(s, mu(s))``
-  (``agent.value_estimate``; for TD3 that is ``Q_1``), with
+  (:func:`course.offpolicy.value_estimate`; for TD3 that is ``Q_1``), with
 * the **true value**: the discounted return of the current deterministic
   policy (no exploration noise) started from ``s``, by Monte Carlo.
 
@@ -46,7 +46,8 @@ import numpy as np
 import torch
 
 from course.envs import make_env, set_sim_state
-from course.offpolicy import LoopConfig, RunResult
+from course.loop import LoopConfig, RunResult
+from course.offpolicy import value_estimate
 from course.plotting import percentile_band
 
 
@@ -165,10 +166,10 @@ def policy_returns(pool: EnvPool, policy: Callable[[np.ndarray], np.ndarray], si
 class BiasProbe:
     """A training-loop callback that measures estimated vs. true value of the current policy.
 
-    Use it as ``run_off_policy(..., callback=probe)`` with
+    Use it as ``course.loop.run_off_policy(..., callback=probe)`` with
     ``LoopConfig(record_sim_state=True, callback_every=k)``. Each call draws
     ``n_states`` distinct states from the buffer (all of it, not only the recent
-    part), evaluates ``agent.value_estimate`` on their observations and rolls the
+    part), evaluates :func:`~course.offpolicy.value_estimate` on their observations and rolls the
     agent's deterministic policy out from their simulator states.
 
     ``gamma=None`` uses the agent's own discount (``agent.config.gamma``): the
@@ -195,8 +196,8 @@ class BiasProbe:
             raise ValueError("the buffer holds no simulator states: train with LoopConfig(record_sim_state=True)")
         gamma = agent.config.gamma if self.gamma is None else self.gamma
         idx = self.rng.choice(len(buffer), size=self.n_states, replace=len(buffer) < self.n_states)
-        estimate = agent.value_estimate(torch.from_numpy(buffer.obs[idx])).numpy().astype(np.float64)
-        true = policy_returns(self.pool, lambda obs: agent.act(obs, explore=False), buffer.sim_state[idx],
+        estimate = value_estimate(agent, torch.from_numpy(buffer.obs[idx])).numpy().astype(np.float64)
+        true = policy_returns(self.pool, agent.policy, buffer.sim_state[idx],
                               gamma, self.horizon)
         self.steps.append(int(step))
         self.indices.append(idx)
@@ -246,7 +247,7 @@ def run_bias_experiment(env_id: str, trainers: Mapping[str, Callable[..., RunRes
 
     ``trainers`` maps a name to a function called as
     ``trainer(env_id, seed=..., loop=..., callback=..., show_progress=..., desc=...)``
-    that returns a :class:`~course.offpolicy.RunResult`: ``train_ddpg`` or
+    that returns a :class:`~course.loop.RunResult`: ``train_ddpg`` or
     ``train_td3`` with the student's functions bound, e.g.
     ``functools.partial(train_td3, target=td3_target, ...)``. ``loop`` is used
     with ``record_sim_state=True`` and ``callback_every=measure_every``.

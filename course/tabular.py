@@ -23,6 +23,7 @@ from typing import NamedTuple
 import gymnasium as gym
 import numpy as np
 
+from course.loop import evaluate
 from course.progress import progress
 
 
@@ -104,16 +105,9 @@ def _epsilon_at(config: TDConfig, episode: int) -> float:
 
 
 def greedy_return(env: gym.Env, Q: np.ndarray, n_episodes: int = 1, seed: int = 0) -> float:
-    """Mean undiscounted return of the greedy policy argmax_a Q(s, a)."""
-    total = 0.0
-    for episode in range(n_episodes):
-        s, _ = env.reset(seed=seed + episode)
-        done = False
-        while not done:
-            s, r, terminated, truncated, _ = env.step(int(np.argmax(Q[s])))
-            total += r
-            done = terminated or truncated
-    return total / n_episodes
+    """Mean undiscounted return of the greedy policy argmax_a Q(s, a) over ``n_episodes``
+    episodes, the first reset seeded with ``seed`` (:func:`course.loop.evaluate`)."""
+    return evaluate(lambda s: int(np.argmax(Q[s])), env, n_episodes, seed=seed)
 
 
 def greedy_path(env: gym.Env, Q: np.ndarray, seed: int = 0) -> list[int]:

@@ -8,7 +8,8 @@ from gymnasium.spaces import Box
 from course.dqn import DQNConfig, train_dqn
 from course.envs import get_sim_state, make_env, set_sim_state
 from course.networks import Actor, TwinCritic
-from course.offpolicy import LoopConfig, TD3Config, train_td3
+from course.loop import LoopConfig
+from course.offpolicy import TD3Config, train_td3
 from course.replay import ReplayBuffer
 from solutions import nb03_dqn, nb06_ddpg, nb07_td3
 
@@ -80,8 +81,8 @@ def test_dqn_loop_calls_the_students_functions_on_schedule():
     config = DQNConfig(total_steps=300, learning_starts=100, train_every=2, eval_every=150, eval_episodes=1)
     result = train_dqn("CartPole-v1", counting("target", nb03_dqn.dqn_target), counting("loss", nb03_dqn.dqn_loss),
                        counting("epsilon", nb03_dqn.linear_epsilon), config, seed=0, show_progress=False)
-    assert calls == {"target": 100, "loss": 100, "epsilon": 300}
-    assert result.eval_steps.tolist() == [150, 300] and len(result.losses) == 100
+    assert calls == {"target": 100, "loss": 100, "epsilon": 200}  # epsilon: once per step after the warm-up
+    assert result.eval_steps.tolist() == [150, 300] and len(result.logs["loss"]) == 100
     assert result.episode_ends[-1] <= 300 and len(result.episode_returns) == len(result.episode_ends)
 
 

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 import torch
 
-from course.envs import get_sim_state, make_env, set_sim_state
-from course.offpolicy import DDPGAgent, LoopConfig, TD3Agent, TD3Config, run_off_policy, spaces
+from course.envs import get_sim_state, make_env, set_sim_state, spaces
+from course.loop import LoopConfig, run_off_policy
+from course.offpolicy import DDPGAgent, TD3Agent, TD3Config
 from course.overestimation import (BiasProbe, EnvPool, PendulumPool, plot_bias, policy_returns,
                                    run_bias_experiment, truncation_bound)
 from course.replay import ReplayBuffer
@@ -43,7 +44,7 @@ def pendulum_episode(agent, n_steps, seed=3):
     buffer = ReplayBuffer(n_steps, 3, (1,), sim_state_dim=2)
     rewards = []
     for _ in range(n_steps):
-        action = agent.act(obs, explore=False)
+        action = agent.policy(obs)
         state = get_sim_state(env)
         next_obs, reward, terminated, _, _ = env.unwrapped.step(action)
         buffer.add(obs, action, reward, next_obs, terminated, False, state)
@@ -84,7 +85,7 @@ def test_truncation_error_within_its_bound():
     rng = np.random.default_rng(1)
     states = np.stack([rng.uniform(-np.pi, np.pi, 32), rng.uniform(-1, 1, 32)], axis=1)
     pool = PendulumPool("Pendulum-v1", 32)
-    policy = lambda obs: agent.act(obs, explore=False)
+    policy = agent.policy
     short, long = (policy_returns(pool, policy, states, GAMMA, h) for h in (200, 1000))
     gap = np.abs(long - short)
     assert gap.max() <= truncation_bound(GAMMA, 200, 16.2736) + 1e-6

@@ -15,7 +15,8 @@ import torch
 
 from course.dqn import DQNConfig, train_dqn
 from course.networks import Actor, QNetwork, TwinCritic
-from course.offpolicy import LoopConfig, TD3Config, train_td3
+from course.loop import LoopConfig
+from course.offpolicy import TD3Config, train_td3
 from course.replay import Batch
 from grader.protocol import CheckTimeout, StudentError
 from grader.remote import Functions, StudentProcess
@@ -187,8 +188,8 @@ def test_dqn_trained_through_the_proxy_is_bit_identical_to_in_process():
     finally:
         student.stop()
     assert _same_runs(here, there)
-    assert torch.equal(torch.cat([p.flatten() for p in here.q_net.parameters()]),
-                       torch.cat([p.flatten() for p in there.q_net.parameters()]))
+    assert torch.equal(torch.cat([p.flatten() for p in here.agent.q_net.parameters()]),
+                       torch.cat([p.flatten() for p in there.agent.q_net.parameters()]))
 
 
 def test_td3_trained_through_the_proxy_is_bit_identical_to_in_process():

@@ -26,7 +26,7 @@ import torch
 
 from course.envs import make_env
 from course.networks import Actor, Critic, TwinCritic
-from course.offpolicy import LoopConfig
+from course.loop import LoopConfig
 from course.replay import Batch, ReplayBuffer
 from grader.checks import Hint
 from grader.suites.common import as_finite, check_follows_target  # noqa: F401 -- as_finite re-exported

@@ -10,7 +10,8 @@ long for routine grading. The check keeps tau = 0.005, the setting those
 numbers were measured with (the course default, 0.02, is tuned for Pendulum).
 """
 
-from course.offpolicy import LoopConfig, TD3Config, train_td3
+from course.loop import LoopConfig
+from course.offpolicy import TD3Config, train_td3
 from grader.checks import Hint, check
 from grader.suites.nb06_ddpg.batches import CHEETAH, majority_learns
 
