@@ -55,3 +55,53 @@ def value_iteration_explorer(world: GridWorld, backup: Backup, gamma: float = 0.
     box = widgets.VBox([widgets.HBox([gamma_slider, k_slider, step]), out])
     redraw()
     return box  # displayed by the notebook cell that returns it
+
+
+def gae_explorer(trajectory, gae, gamma: float = 0.99, lam: float = 0.95, t0: int = 0) -> widgets.VBox:
+    """Sliders for lambda and gamma over one recorded trajectory, with the student's ``gae``.
+
+    ``trajectory`` holds ``(rewards, values, next_values, terminated, truncated)``, each a (T,) tensor
+    of one worker's steps. Left: the GAE advantages of every step for the sliders' lambda and gamma,
+    beside lambda = 0 (one-step TD) and lambda = 1 (Monte Carlo to the end of the data). Right: the
+    weight (1 - lambda) lambda^(k-1) that GAE(lambda) gives the k-step advantage A^(k) of step ``t0``
+    (the longest window available gets the remaining weight, lambda^(K-1)).
+    """
+    lam_slider = widgets.FloatSlider(value=lam, min=0.0, max=1.0, step=0.01, description="lambda",
+                                     continuous_update=False)
+    gamma_slider = widgets.FloatSlider(value=gamma, min=0.8, max=1.0, step=0.005, description="gamma",
+                                       continuous_update=False)
+    out = widgets.Output()
+    columns = [x.reshape(-1, 1) for x in trajectory]  # (T,) -> (T, 1): one worker
+    T = columns[0].shape[0]
+    ended = (columns[3] + columns[4])[:, 0] > 0  # (T,) the steps at which an episode ended
+    # the longest window from t0 stops at the first episode end at or after t0, or at the data's end
+    stops = [t for t in range(t0, T) if ended[t]]
+    K = (stops[0] if stops else T - 1) - t0 + 1
+
+    def redraw(*_):
+        g, lam_ = gamma_slider.value, lam_slider.value
+        curves = {f"lambda = {lam_:.2f}": gae(*columns, g, lam_)[0][:, 0]}
+        curves["lambda = 0 (TD)"] = gae(*columns, g, 0.0)[0][:, 0]
+        curves["lambda = 1 (Monte Carlo)"] = gae(*columns, g, 1.0)[0][:, 0]
+        weights = np.array([(1 - lam_) * lam_ ** (k - 1) for k in range(1, K)] + [lam_ ** (K - 1)])
+        with out:
+            out.clear_output(wait=True)
+            fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 3.6))
+            for label, adv in curves.items():
+                ax1.plot(np.arange(T), adv.numpy(), marker=".", label=label,
+                         linewidth=2.5 if label.startswith("lambda = ") and "(" not in label else 1)
+            for t in np.flatnonzero(ended):
+                ax1.axvline(t + 0.5, color="gray", linestyle=":", linewidth=1)
+            ax1.set(xlabel="step t (dotted: an episode ends)", ylabel="advantage estimate",
+                    title=f"GAE over one worker's {T} steps, gamma = {g:.3f}")
+            ax1.legend(fontsize=8)
+            ax2.bar(np.arange(1, K + 1), weights)
+            ax2.set(xlabel=f"k (A^(k) of step t = {t0})", ylabel="weight",
+                    title=f"weights of the k-step advantages (sum {weights.sum():.3f})")
+            plt.show()
+
+    lam_slider.observe(redraw, names="value")
+    gamma_slider.observe(redraw, names="value")
+    box = widgets.VBox([widgets.HBox([lam_slider, gamma_slider]), out])
+    redraw()
+    return box

@@ -1,0 +1,179 @@
+"""Rollouts with known answers, real rollouts and learning runs for the notebook 09 checks (public: ships
+with the checks).
+
+:func:`hand_rollout` is a 2-column rollout whose numbers are small enough to work out by hand (the
+check messages show them). :func:`real_rollout` collects T x N steps of CartPole-v1 with a course
+:class:`~course.onpolicy.A2CAgent` (untrained, its critic scaled up so that values are of the order of
+returns), with a short time limit, so that terminations (the pole falls) and truncations (the limit)
+both occur, at different steps in different columns. Pendulum never terminates: its rollouts get
+terminations set by hand (:func:`with_terminations`), as the DDPG checks do.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+from typing import NamedTuple
+
+import numpy as np
+import torch
+
+from course.envs import spaces
+from course.onpolicy import A2CAgent, A2CConfig
+from course.rollout import EnvState, Rollout, RolloutBuffer, collect, make_vector_env
+from grader.checks import Hint
+
+CARTPOLE, PENDULUM = "CartPole-v1", "Pendulum-v1"
+TIME_LIMIT = {CARTPOLE: 23, PENDULUM: 15}  # short: truncations inside every rollout
+
+
+class Case(NamedTuple):
+    """The five (T, N) tensors an advantage function takes."""
+
+    rewards: torch.Tensor
+    values: torch.Tensor
+    next_values: torch.Tensor
+    terminated: torch.Tensor
+    truncated: torch.Tensor
+
+    def clone(self) -> Case:
+        return Case(*(x.clone() for x in self))
+
+
+def hand_rollout() -> Case:
+    """Column 0: rewards 1, 2, 3 then terminated, then a new episode (1, 2). Column 1: rewards 1, 2, cut by
+    a time limit (truncated) at step 1 and again at step 3. V(k-th state of an episode) = 10 + k in column 0,
+    110 + k in column 1; the final states are worth 13 (terminal: its value must not count) and 112."""
+    f = lambda rows: torch.tensor(rows, dtype=torch.float32).T  # noqa: E731 -- (N, T) literal -> (T, N)
+    return Case(rewards=f([[1, 2, 3, 1, 2], [1, 2, 1, 2, 1]]),
+                values=f([[10, 11, 12, 10, 11], [110, 111, 110, 111, 110]]),
+                next_values=f([[11, 12, 13, 11, 12], [111, 112, 111, 112, 111]]),
+                terminated=f([[0, 0, 1, 0, 0], [0, 0, 0, 0, 0]]),
+                truncated=f([[0, 0, 0, 0, 0], [0, 1, 0, 1, 0]]))
+
+
+@cache
+def _rollout(env_id: str, n_steps: int, n_envs: int, seed: int) -> Rollout:
+    torch.manual_seed(seed)
+    agent = A2CAgent(*spaces(env_id), advantages=None, loss=None, config=A2CConfig(hidden=(32, 32)), seed=seed)
+    with torch.no_grad():
+        agent.net.critic[-1].weight.mul_(30.0)  # values of the order of CartPole's returns
+        agent.net.critic[-1].bias.fill_(5.0)
+    envs = make_vector_env(env_id, n_envs, seed, max_episode_steps=TIME_LIMIT[env_id])
+    state = EnvState(envs.reset()[0])
+    buffer = RolloutBuffer(n_steps, n_envs, envs.single_observation_space.shape[0], envs.single_action_space.shape)
+    rollout = collect(envs, state, buffer, agent.act, agent.value, agent.to_env)
+    envs.close()
+    return Rollout(*(x.clone() for x in rollout))
+
+
+def real_rollout(env_id: str = CARTPOLE, n_steps: int = 40, n_envs: int = 8, seed: int = 0) -> Case:
+    """The advantage inputs of a real rollout (a fresh copy)."""
+    r = _rollout(env_id, n_steps, n_envs, seed)
+    case = Case(r.rewards, r.values, r.next_values, r.terminated, r.truncated).clone()
+    if env_id == CARTPOLE:
+        assert case.terminated.sum() >= 3 and case.truncated.sum() >= 3, "the check's rollout needs both ends"
+    return case
+
+
+def with_terminations(case: Case, every: int = 5) -> Case:
+    """``case`` with ``terminated`` set at every ``every``-th step of each column that is not truncated, at a
+    different step per column (Pendulum never terminates; these stand in for a task that does)."""
+    T, N = case.rewards.shape
+    t = torch.arange(T)[:, None] + torch.arange(N)[None, :]  # (T, N)
+    terminated = ((t % every == 3) & (case.truncated == 0)).float()
+    return case._replace(terminated=terminated)
+
+
+def episode_ends(case: Case) -> list[tuple[int, int]]:
+    """(t, i) of every step at which an episode ended, the last row excluded."""
+    ended = torch.maximum(case.terminated, case.truncated)[:-1]
+    return [tuple(map(int, ix)) for ix in ended.nonzero()]
+
+
+# --------------------------------------------------------------------------- results
+
+def as_grid(x, case: Case, what: str) -> torch.Tensor:
+    """A returned (T, N) float32 tensor, finite; otherwise a Hint that says what it is."""
+    if not isinstance(x, torch.Tensor):
+        raise Hint(f"{what}: returned {type(x).__name__}; expected a torch.Tensor of shape (T, N)")
+    if x.shape != case.rewards.shape:
+        raise Hint(f"{what}: shape {tuple(x.shape)}; expected (T, N) = {tuple(case.rewards.shape)}, one number "
+                   "per step of each environment")
+    if x.dtype != torch.float32:
+        raise Hint(f"{what}: dtype {x.dtype}; expected torch.float32, like the rollout")
+    if not torch.isfinite(x).all():
+        raise Hint(f"{what} contains nan or inf")
+    return x
+
+
+def as_pair(out, case: Case) -> tuple[torch.Tensor, torch.Tensor]:
+    if not isinstance(out, (tuple, list)) or len(out) != 2:
+        raise Hint(f"returned {type(out).__name__}; expected a pair (advantages, returns)")
+    return as_grid(out[0], case, "advantages"), as_grid(out[1], case, "returns")
+
+
+def assert_close(actual: torch.Tensor, expected, rtol: float = 1e-5, atol: float = 1e-4) -> None:
+    expected = torch.as_tensor(expected, dtype=actual.dtype)
+    assert actual.shape == expected.shape, f"shape {tuple(actual.shape)}, expected {tuple(expected.shape)}"
+    if not torch.allclose(actual, expected, rtol=rtol, atol=atol):
+        raise AssertionError(f"max abs difference {(actual - expected).abs().max().item():.3g}")
+
+
+def describe(actual: torch.Tensor, expected: torch.Tensor) -> str:
+    """The first differing entry, as the student would index it."""
+    wrong = ((actual - expected).abs() > 1e-4 + 1e-5 * expected.abs()).nonzero()
+    if not len(wrong):
+        return "none differs"
+    t, i = map(int, wrong[0])
+    return f"step t = {t} of column i = {i}: yours {actual[t, i].item():.4g}, expected {expected[t, i].item():.4g}"
+
+
+# --------------------------------------------------------------------------- learning runs
+
+def cartpole_config(total_steps: int) -> A2CConfig:
+    """The learning checks' budget: the course's defaults (16 workers, 8 steps, GAE 0.95), stopping at 475.
+
+    Measured with the reference solutions (``benchmarks/a2c_seeds.py``, evaluations every 5000 steps, 5
+    episodes): A2C reaches 475 at 10k-25k steps on seeds 0-9 (see the module's numbers in the notebook
+    09 commit). The checks give it 60k steps and use seeds 0-2.
+    """
+    return A2CConfig(total_steps=total_steps, stop_at=475.0)
+
+
+# --------------------------------------------------------------------------- loss inputs
+
+def actor_critic(env_id: str, seed: int) -> torch.nn.Module:
+    """The course's actor-critic for ``env_id`` (categorical for CartPole, Gaussian for Pendulum), seeded."""
+    agent = A2CAgent(*spaces(env_id), advantages=None, loss=None, config=A2CConfig(hidden=(32, 32)), seed=seed)
+    return agent.net
+
+
+class LossCase(NamedTuple):
+    """A flattened real rollout (B = T * N steps) and advantages and returns of the right scale."""
+
+    obs: torch.Tensor  # (B, obs_dim)
+    actions: torch.Tensor  # (B,) int64 or (B, act_dim)
+    advantages: torch.Tensor  # (B,)
+    returns: torch.Tensor  # (B,)
+
+
+def loss_case(env_id: str, seed: int) -> LossCase:
+    r = _rollout(env_id, 16, 8, seed).flat()
+    g = torch.Generator().manual_seed(seed)
+    advantages = 3.0 * torch.randn(len(r.rewards), generator=g)
+    return LossCase(r.obs.clone(), r.actions.clone(), advantages, r.values + advantages)
+
+
+def loss_inputs(net: torch.nn.Module, case: LossCase):
+    """(log_probs, values, entropy), each (B,), with gradient into ``net``: what A2CAgent.update passes."""
+    dist = net.dist(case.obs)
+    return dist.log_prob(case.actions), net.value(case.obs), dist.entropy()
+
+
+def as_loss(loss) -> torch.Tensor:
+    if not isinstance(loss, torch.Tensor) or loss.dim() != 0:
+        shape = tuple(loss.shape) if isinstance(loss, torch.Tensor) else type(loss).__name__
+        raise Hint(f"returned {shape}; expected a scalar tensor (a mean over the batch)")
+    if not torch.isfinite(loss):
+        raise Hint("the loss is nan or inf")
+    return loss
