@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import gymnasium as gym
 import numpy as np
 import torch
-from stable_baselines3 import DQN, TD3
+from stable_baselines3 import A2C, DQN, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
@@ -83,6 +83,16 @@ ZOO_TD3_PENDULUM = {
     "train_freq": 1,
     "learning_rate": 1e-3,
     "policy_kwargs": dict(net_arch=[400, 300]),
+}
+
+
+# rl-baselines3-zoo, hyperparams/a2c.yml, entry `CartPole-v1`: everything else is SB3's A2C default
+# (n_steps 5, RMSprop lr 7e-4, gamma 0.99, gae_lambda 1.0, vf_coef 0.5, max_grad_norm 0.5).
+ZOO_A2C_CARTPOLE = {
+    "n_timesteps": 500_000,  # 5e5
+    "policy": "MlpPolicy",
+    "n_envs": 8,
+    "ent_coef": 0.0,
 }
 
 
@@ -155,9 +165,20 @@ class _EvalCallback(BaseCallback):
         self.end = time.perf_counter()
 
 
+class _VecEvalCallback(_EvalCallback):
+    """The same protocol for n_envs > 1, where one callback call is n_envs env steps: evaluates when
+    the step count passes a multiple of `eval_every`."""
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps // self.eval_every > len(self.curve) and self.num_timesteps < self.total_steps:
+            self.run_eval()
+        return True
+
+
 def _run(model: BaseAlgorithm, env_id: str, seed: int, total_steps: int, eval_every: int,
          eval_episodes: int, threshold: float) -> RunResult:
-    cb = _EvalCallback(env_id, seed, total_steps, eval_every, eval_episodes, threshold)
+    cb = (_EvalCallback if model.n_envs == 1 else _VecEvalCallback)(env_id, seed, total_steps, eval_every,
+                                                                    eval_episodes, threshold)
     model.learn(total_timesteps=total_steps, callback=cb)
     train_seconds = cb.train_clock(cb.end)
     cb.run_eval()  # final evaluation, after the last update
@@ -199,7 +220,18 @@ def sb3_td3_pendulum(seed: int, total_steps: int = 20_000, eval_every: int = 1_0
     return _run(model, "Pendulum-v1", seed, total_steps, eval_every, eval_episodes, threshold)
 
 
-RUNS = {"dqn": sb3_dqn_cartpole, "td3": sb3_td3_pendulum}
+def sb3_a2c_cartpole(seed: int, total_steps: int = 500_000, eval_every: int = 1_000,
+                     eval_episodes: int = 10, threshold: float = 475.0,
+                     threads: int | None = None) -> RunResult:
+    if threads is not None:
+        torch.set_num_threads(threads)
+    env = make_vec_env("CartPole-v1", n_envs=ZOO_A2C_CARTPOLE["n_envs"], seed=seed)
+    model = A2C(ZOO_A2C_CARTPOLE["policy"], env, seed=seed, verbose=0, device="cpu",
+                **{k: v for k, v in _zoo_kwargs(ZOO_A2C_CARTPOLE).items() if k != "n_envs"})
+    return _run(model, "CartPole-v1", seed, total_steps, eval_every, eval_episodes, threshold)
+
+
+RUNS = {"dqn": sb3_dqn_cartpole, "td3": sb3_td3_pendulum, "a2c": sb3_a2c_cartpole}
 
 
 def main() -> None:
