@@ -133,9 +133,11 @@ def describe(actual: torch.Tensor, expected: torch.Tensor) -> str:
 def cartpole_config(total_steps: int) -> A2CConfig:
     """The learning checks' budget: the course's defaults (16 workers, 8 steps, GAE 0.95), stopping at 475.
 
-    Measured with the reference solutions (``benchmarks/a2c_seeds.py``, evaluations every 5000 steps, 5
-    episodes): A2C reaches 475 at 10k-25k steps on seeds 0-9 (see the module's numbers in the notebook
-    09 commit). The checks give it 60k steps and use seeds 0-2.
+    Measured with the reference solutions, ``train_a2c("CartPole-v1", advantages=gae_advantages,
+    loss=a2c_loss, config=A2CConfig(total_steps=100_000, stop_at=475.0), seed=s)`` for s = 0..9
+    (evaluations every 5000 steps, 5 episodes): the first evaluation at 475 came at 20k, 25k, 10k, 10k,
+    15k, 85k, 65k, 35k, 30k and 20k steps (median 22.5k), 2-11 s of training each on a loaded 2-core
+    machine. The checks use seeds 0-2 (10k-25k) and give them 60k steps.
     """
     return A2CConfig(total_steps=total_steps, stop_at=475.0)
 
