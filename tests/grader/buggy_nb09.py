@@ -68,7 +68,7 @@ BUGS = [
     # -------------------------------------------------- gae_advantages
     ("gae_advantages", "done = terminated or truncated in delta (CleanRL's next_done)",
      _gae(delta_mask="(1.0 - torch.maximum(terminated, truncated))"),
-     {"test_truncated_still_bootstraps", "test_hand_computed"}),
+     {"test_truncated_step_bootstraps", "test_hand_computed"}),
     ("gae_advantages", "carry masked by terminated only: bootstraps across a truncation boundary",
      _gae(carry="gamma * lam * (1.0 - terminated)"), {"test_stops_at_episode_boundaries", "test_hand_computed"}),
     ("gae_advantages", "carry never cut: sums across every episode boundary", _gae(carry="gamma * lam * torch.ones_like(terminated)"),
@@ -83,7 +83,7 @@ BUGS = [
      {"test_hand_computed", "test_matches_reference_on_cartpole"}),
     ("gae_advantages", "bootstraps from the next row's value (the reset state after an episode end)",
      _gae(next_v="torch.cat([values[1:], next_values[-1:]])"),
-     {"test_truncated_still_bootstraps", "test_hand_computed"}),
+     {"test_truncated_step_bootstraps", "test_hand_computed"}),
     ("gae_advantages", "no torch.no_grad: returns carry the critic's gradient", _gae(no_grad=False),
      {"test_no_gradient"}),
     # -------------------------------------------------- n_step_advantages

@@ -41,7 +41,7 @@ def test_hand_computed(submission):
                "Only terminated zeroes V(s_{t+1}). Using done = terminated or truncated in delta is the bug "
                "(CleanRL's PPO does it): it tells the critic that every time-limited CartPole episode ends in "
                "a state worth 0.")
-def test_truncated_still_bootstraps(submission):
+def test_truncated_step_bootstraps(submission):
     case = real_rollout(CARTPOLE, seed=1)
     adv = _run(submission.gae_advantages, case)[0]
     t, i = next((t, i) for t, i in episode_ends(case) if case.truncated[t, i] == 1)
