@@ -14,6 +14,7 @@ usage error. It does not say whether a student passed.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from pathlib import Path
@@ -24,24 +25,76 @@ from grader.registry import load_suite, suite_keys
 
 
 def _cmd_check(args) -> int:
-    from grader.report import format_json, format_text, write_gradebook
-    from grader.runner import grade
+    from grader.batch import default_jobs, grade_batch, plan, status_of, summary_counts
+    from grader.gradebook import Gradebook, key, read_reports
+    from grader.progress import Progress
+    from grader.report import format_text
 
     if args.time_scale:
         os.environ[TIME_SCALE_ENV_VAR] = str(args.time_scale)
     if args.extended:
         os.environ[EXTENDED_ENV_VAR] = "1"
-    reports = []
-    for path in args.paths:
-        report = grade(path, notebook=args.notebook, jobs=args.jobs)
-        reports.append(report)
-        if not args.json:
-            print(format_text(report, verbose=not args.brief), flush=True)
-    if args.json:
-        print(format_json(reports))
+    if args.resume and not args.gradebook:
+        print("grader check: --resume needs --gradebook FILE (the gradebook to continue)", file=sys.stderr)
+        return 2
+    if args.jobs is not None and args.jobs < 1:
+        print("grader check: --jobs must be at least 1", file=sys.stderr)
+        return 2
+    batch = plan(args.paths, notebook=args.notebook)
+    for message in batch.messages:
+        print(message, file=sys.stderr)
+    if not batch.items:
+        print("grader check: nothing to grade", file=sys.stderr)
+        return 2
+    book = None
     if args.gradebook:
-        write_gradebook(reports, Path(args.gradebook))
-        print(f"gradebook written to {args.gradebook}", file=sys.stderr)
+        exercises = list(dict.fromkeys(ex for it in batch.items if it.suite for ex in it.suite.exercises))
+        try:
+            book = Gradebook(args.gradebook, exercises, resume=args.resume)
+        except ValueError as err:
+            print(f"grader check: {err}", file=sys.stderr)
+            return 2
+    todo = [it for it in batch.items if book is None or key(it.path) not in book.done]
+    if book is not None and args.resume:
+        print(f"resuming {args.gradebook}: {len(batch.items) - len(todo)} of {len(batch.items)} submissions "
+              "already graded", file=sys.stderr)
+    progress = Progress(len(todo), enabled=False if args.json else None)
+    statuses: list[str] = []
+
+    def on_done(report, item) -> None:
+        status, message = status_of(report, item)
+        statuses.append(status)
+        if book is not None:
+            book.append(report, item.student, status, message)
+        if not args.json:
+            progress.clear()
+            print(format_text(report, verbose=not args.brief) + (f"  [{status}] {message}\n" if status ==
+                                                                   "duplicate" else ""), flush=True)
+        progress.advance(status not in ("graded", "duplicate"))
+
+    try:
+        reports = grade_batch(todo, jobs=args.jobs or default_jobs(), on_done=on_done)
+    except KeyboardInterrupt:
+        progress.close()
+        where = f"; {len(book.done)} submissions are in {args.gradebook}: add --resume to go on" if book else ""
+        print(f"interrupted after {len(statuses)} of {len(todo)} submissions{where}", file=sys.stderr)
+        return 130
+    finally:
+        if book is not None:
+            book.close()
+    progress.close()
+    every = [r.to_dict() for r in reports]
+    if book is not None and args.resume:  # the submissions graded before, from the gradebook's reports
+        every = read_reports(book.reports_path)
+    if args.json:
+        print(json.dumps(every, indent=2))
+    if len(todo) > 1 or book is not None:
+        print(f"{len(todo)} submissions: {summary_counts(statuses)}"
+              + (f"; gradebook: {args.gradebook}" if book else ""), file=sys.stderr)
+    if args.stats:
+        from grader.stats import cohort_stats, format_stats
+
+        print(format_stats(cohort_stats(every)), file=sys.stderr if args.json else sys.stdout)
     return 0
 
 
@@ -92,13 +145,19 @@ def _cmd_bundle(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="grader", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("check", help="grade submissions")
-    p.add_argument("paths", nargs="+", help=".ipynb or .py files")
-    p.add_argument("--notebook", help="which notebook they answer, e.g. 01_mdp (default: from the file)")
+    p = sub.add_parser("check", help="grade submissions: files, globs, folders")
+    p.add_argument("paths", nargs="+", help=".ipynb or .py files, globs, or folders (searched recursively)")
+    p.add_argument("--notebook", help="which notebook they answer, e.g. 01_mdp (default: from each file)")
     p.add_argument("--json", action="store_true", help="print one JSON report for all submissions")
-    p.add_argument("--gradebook", metavar="CSV", help="also write a gradebook (one row per submission)")
+    p.add_argument("--gradebook", metavar="CSV",
+                   help="write a gradebook as the batch goes (one row per submission; full reports "
+                        "beside it in CSV's name .reports.jsonl)")
+    p.add_argument("--resume", action="store_true",
+                   help="skip the submissions already in --gradebook and append the rest")
+    p.add_argument("--stats", action="store_true", help="after the batch, print the cohort's statistics")
     p.add_argument("--brief", action="store_true", help="exercise totals only, no per-check lines")
-    p.add_argument("--jobs", type=int, default=2, help="exercises graded in parallel (default 2)")
+    p.add_argument("--jobs", type=int, default=None,
+                   help="exercises graded in parallel, over all submissions (default: the number of cores)")
     p.add_argument("--time-scale", type=float, metavar="X",
                    help="multiply every check's time limit by X, on a slow machine (default 1)")
     p.add_argument("--extended", action="store_true",

@@ -1,8 +1,7 @@
-"""Reports: text for people, JSON for machines, a CSV gradebook for batches."""
+"""Reports: text for people, JSON for machines (the CSV gradebook: :mod:`grader.gradebook`)."""
 
 from __future__ import annotations
 
-import csv
 import json
 from pathlib import Path
 
@@ -24,11 +23,12 @@ def format_text(report: SubmissionReport, verbose: bool = True) -> str:
     lines = []
     head = f"{report.path}"
     if report.error:
-        return f"{head}\n  not graded: {report.error}\n  0 points\n"
+        out_of = f" / {_pts(report.possible)}" if report.notebook else ""
+        return f"{head}\n  not graded: {report.error}\n  0{out_of} points\n"
     lines.append(f"{head} -- notebook {report.notebook}: {_pts(report.points)} / {_pts(report.possible)} points")
     for ex in report.exercises:
         lines.append(f"\n  {ex.name}: {_pts(ex.points)} / {_pts(ex.possible)}  ({ex.summary})")
-        if not verbose or ex.status in ("missing", "not_implemented", "syntax_error", "load_error"):
+        if not verbose or ex.status in ("missing", "not_implemented", "syntax_error", "load_error", "sandbox_error"):
             continue
         for c in ex.checks:
             lines.append(f"    [{_MARK.get(c.status, c.status)}] {_title(c.name)} ({c.visibility}, "
@@ -43,16 +43,16 @@ def format_json(reports: list[SubmissionReport]) -> str:
 
 
 def write_gradebook(reports: list[SubmissionReport], path: Path) -> None:
-    """One row per submission: a column per exercise, the total, and any error."""
+    """One row per submission (see :mod:`grader.gradebook`, which a batch writes as it goes)."""
+    from grader.batch import Item, status_of, student_of
+    from grader.gradebook import Gradebook
+    from grader.registry import suite_for_notebook
+
     exercises: list[str] = []
     for r in reports:
-        for e in r.exercises:
-            if e.name not in exercises:
-                exercises.append(e.name)
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["submission", "notebook", *exercises, "total", "possible", "error"])
+        exercises += [e.name for e in r.exercises if e.name not in exercises]
+    with Gradebook(path, exercises) as book:
         for r in reports:
-            pts = {e.name: _pts(e.points) for e in r.exercises}
-            w.writerow([r.path, r.notebook or "", *(pts.get(e, "") for e in exercises),
-                        _pts(r.points), _pts(r.possible), r.error])
+            suite = suite_for_notebook(r.notebook) if r.notebook else None
+            item = Item(Path(r.path), suite, student_of(Path(r.path), suite))
+            book.append(r, item.student, *status_of(r, item))

@@ -34,7 +34,8 @@ class CheckResult:
 @dataclass
 class ExerciseReport:
     name: str
-    status: str  # graded / missing / not_implemented / syntax_error / load_error / stopped
+    status: str  # graded / missing / not_implemented / syntax_error / load_error / stopped / unreadable
+    # / sandbox_error (the grader could not lock the student in: its problem, not the student's)
     summary: str  # one line for the student
     checks: list[CheckResult] = field(default_factory=list)
 
@@ -51,7 +52,7 @@ class ExerciseReport:
 class SubmissionReport:
     path: str
     notebook: str | None
-    error: str = ""  # set when the file could not be graded at all
+    error: str = ""  # set when the file could not be graded at all (its exercises then score 0, "unreadable")
     exercises: list[ExerciseReport] = field(default_factory=list)
 
     @property
@@ -70,8 +71,6 @@ class SubmissionReport:
         return d
 
 
-
-
 def identify_suite(path: Path, notebook: str | None, extended: bool | None = None) -> Suite | None:
     """Which notebook a submission answers: its metadata, else its file name
     (``01_mdp.ipynb``, ``01_mdp-alice.ipynb``, ``alice_01_mdp.py``)."""
@@ -84,21 +83,43 @@ def identify_suite(path: Path, notebook: str | None, extended: bool | None = Non
     return None
 
 
+def open_submission(path: str | Path, notebook: str | None = None, extended: bool | None = None
+                    ) -> tuple[Suite | None, Submission | None, SubmissionReport | None]:
+    """Which suite ``path`` answers and its parsed exercises, or the report of a file that cannot
+    be graded (``(suite, None, report)``; ``suite`` is None when no notebook is known). Never raises.
+
+    An unreadable file whose notebook is known (from its name or ``notebook``) scores 0 of that
+    notebook's possible points, every check "not run" with the reason -- never 0 of 0, so that a
+    gradebook's totals and a cohort's pass rates count it."""
+    path = Path(path)
+    meta_notebook = _peek_notebook(path) if notebook is None else notebook
+    suite = identify_suite(path, meta_notebook, extended)
+    if suite is None:
+        known = ", ".join(k[2:] for k in suite_keys())
+        return None, None, SubmissionReport(str(path), None, f"{path}: cannot tell which notebook this answers "
+                                            f"(name the file after one of: {known}, or pass --notebook)")
+    try:
+        return suite, read_submission(path, suite.exercises), None
+    except SubmissionError as err:
+        return suite, None, unreadable_report(path, suite, str(err))
+
+
+def unreadable_report(path: str | Path, suite: Suite, reason: str) -> SubmissionReport:
+    """0 of ``suite``'s possible points, with ``reason`` on every exercise."""
+    report = SubmissionReport(str(path), suite.notebook, reason)
+    report.exercises = [ExerciseReport(name, "unreadable", reason, _all_failed(suite, name, "not_run", reason))
+                        for name in suite.exercises]
+    return report
+
+
 def grade(path: str | Path, notebook: str | None = None, jobs: int = 2,
           extended: bool | None = None) -> SubmissionReport:
     """Grade one file; never raises for a bad submission. ``extended`` adds the extended tier
-    (default: ``GRADER_EXTENDED``)."""
-    path = Path(path)
-    try:
-        meta_notebook = _peek_notebook(path) if notebook is None else notebook
-        suite = identify_suite(path, meta_notebook, extended)
-        if suite is None:
-            known = ", ".join(k[2:] for k in suite_keys())
-            return SubmissionReport(str(path), None, f"{path}: cannot tell which notebook this answers "
-                                    f"(name the file after one of: {known}, or pass --notebook)")
-        sub = read_submission(path, suite.exercises)
-    except SubmissionError as err:
-        return SubmissionReport(str(path), notebook, str(err))
+    (default: ``GRADER_EXTENDED``). A batch uses :func:`grader.batch.grade_batch` instead, which
+    pools the exercises of every submission."""
+    suite, sub, failed = open_submission(path, notebook, extended)
+    if failed is not None:
+        return failed
     report = SubmissionReport(str(path), suite.notebook)
     with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
         report.exercises = list(pool.map(lambda name: grade_exercise(suite, sub, sub.exercises[name]),
@@ -139,7 +160,7 @@ def grade_exercise(suite: Suite, sub: Submission, ex: Exercise) -> ExerciseRepor
                         time_scale=scale)
     if outcome.sandbox_error:
         msg = f"not graded: the grader could not lock in the student process ({outcome.load_error})"
-        return ExerciseReport(name, "stopped", msg, _all_failed(suite, name, "not_run", msg))
+        return ExerciseReport(name, "sandbox_error", msg, _all_failed(suite, name, "not_run", msg))
     if not outcome.loaded:
         why = outcome.load_error or outcome.stopped or "the grader stopped before running any check"
         msg = f"your cell ({ex.where}) could not be run on its own: {why}"

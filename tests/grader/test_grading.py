@@ -1,6 +1,7 @@
 """The grader, proven both ways: solutions score full marks, untouched stubs
 score zero without crashing, and bad submissions cost only what is broken."""
 
+import csv
 import json
 import os
 from pathlib import Path
@@ -173,8 +174,14 @@ def test_cli_json_and_gradebook(tmp_path, capsys):
     data = json.loads(capsys.readouterr().out)
     assert data[0]["points"] == data[0]["possible"] > 0
     assert data[1]["error"] and data[1]["points"] == 0
-    rows = book.read_text().splitlines()
-    assert rows[0].startswith("submission,notebook,policy_evaluation") and len(rows) == 3
+    lines = book.read_text().splitlines()
+    assert lines[0].startswith("submission,student,notebook,policy_evaluation") and len(lines) == 3
+    assert lines[0].endswith("total,possible,status,message")
+    rows = {r["submission"]: r for r in csv.DictReader(lines)}
+    assert rows[str(solved)]["total"] == rows[str(solved)]["possible"] == "32"
+    # unreadable: 0 of the notebook's points (never 0 of 0), with the reason
+    assert (rows[str(broken)]["total"], rows[str(broken)]["possible"]) == ("0", "32")
+    assert rows[str(broken)]["status"] == "unreadable" and "not valid notebook JSON" in rows[str(broken)]["message"]
 
 
 @pytest.mark.skipif(os.geteuid() != 0, reason="the student process hides solutions/ when the grader runs as root")
