@@ -98,6 +98,39 @@ def _cmd_check(args) -> int:
     return 0
 
 
+def _cmd_stats(args) -> int:
+    from grader.stats import format_stats, load, plot
+
+    path = Path(args.source)
+    if not path.is_file():
+        print(f"grader stats: {path}: no such file (a gradebook .csv, a `grader check --json` output, "
+              "or a .reports.jsonl)", file=sys.stderr)
+        return 2
+    try:
+        stats = load(path)
+    except (ValueError, KeyError) as err:
+        print(f"grader stats: {path}: cannot read it as a gradebook or reports ({err})", file=sys.stderr)
+        return 2
+    print(format_stats(stats, top=args.top), end="")
+    if args.plot:
+        print(f"histograms written to {plot(stats, args.plot)}", file=sys.stderr)
+    return 0
+
+
+def _cmd_gradescope(args) -> int:
+    from grader.gradescope import write_autograder
+    from grader.registry import suite_for_notebook
+
+    stem = Path(args.notebook).stem
+    suite = suite_for_notebook(stem)
+    if suite is None:
+        print(f"grader gradescope: no notebook {stem!r}; one of: {', '.join(k[2:] for k in suite_keys())}",
+              file=sys.stderr)
+        return 2
+    print(write_autograder(suite, Path(args.out)))
+    return 0
+
+
 def _cmd_solve(args) -> int:
     notebooks = [Path(p) for p in args.notebooks] or build.student_notebooks()
     for path in build.write_solved(notebooks, Path(args.out)):
@@ -163,6 +196,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--extended", action="store_true",
                    help="also grade the extended tier (checks that train for minutes; off by default)")
     p.set_defaults(func=_cmd_check)
+    p = sub.add_parser("stats", help="cohort analytics of a batch: scores, pass rates, frequent failures")
+    p.add_argument("source", help="a gradebook .csv (its .reports.jsonl beside it), or `grader check --json` output")
+    p.add_argument("--plot", metavar="PNG", help="also write a histogram of each exercise's scores")
+    p.add_argument("--top", type=int, default=10, help="how many frequent failures to list (default 10)")
+    p.set_defaults(func=_cmd_stats)
+    p = sub.add_parser("gradescope", help="write a Gradescope autograder.zip for one notebook")
+    p.add_argument("notebook", help="e.g. 01_mdp (or notebooks/01_mdp.ipynb)")
+    p.add_argument("--out", required=True, help="folder for autograder.zip")
+    p.set_defaults(func=_cmd_gradescope)
     p = sub.add_parser("solve", help="build solved notebooks from solutions/")
     p.add_argument("notebooks", nargs="*")
     p.add_argument("--out", default="build/solved")
