@@ -131,6 +131,17 @@ def _cmd_gradescope(args) -> int:
     return 0
 
 
+def _cmd_doctor(args) -> int:
+    from grader import doctor
+
+    if args.record:
+        print(f"fingerprints recorded in {doctor.record()}")
+        return 0
+    findings = doctor.diagnose()
+    print(doctor.format_findings(findings), end="")
+    return 0 if all(f.ok for f in findings) else 1
+
+
 def _cmd_solve(args) -> int:
     notebooks = [Path(p) for p in args.notebooks] or build.student_notebooks()
     for path in build.write_solved(notebooks, Path(args.out)):
@@ -205,6 +216,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("notebook", help="e.g. 01_mdp (or notebooks/01_mdp.ipynb)")
     p.add_argument("--out", required=True, help="folder for autograder.zip")
     p.set_defaults(func=_cmd_gradescope)
+    p = sub.add_parser("doctor", help="compare this environment with the course's: versions, rollouts, rendering")
+    p.add_argument("--record", action="store_true",
+                   help="record this machine's rollout fingerprints in grader/fingerprints.json (instructors)")
+    p.set_defaults(func=_cmd_doctor)
     p = sub.add_parser("solve", help="build solved notebooks from solutions/")
     p.add_argument("notebooks", nargs="*")
     p.add_argument("--out", default="build/solved")

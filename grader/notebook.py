@@ -77,4 +77,24 @@ def check(exercise: str, namespace: dict | None = None) -> CheckReport:
     head = f"{exercise}: {passed}/{len(by_name)} public checks passed"
     if passed == len(by_name):
         head += " (the grader also runs hidden checks on more cases)"
+    else:
+        lines += _doctor_hint([detail[n] for n, st in by_name.items() if st != "passed"])
     return CheckReport(exercise, [head, *lines], passed, len(by_name))
+
+
+def _doctor_hint(details: list[str]) -> list[str]:
+    """A pointer to ``grader doctor`` when a failure smells of a version clash: an error naming a
+    module of gymnasium/torch/numpy/mujoco that does not exist, or installed versions that are
+    not the pinned ones (cheap: package metadata only; the doctor itself runs the rollouts)."""
+    from grader.doctor import smells_like_version_clash, version_differences
+
+    try:
+        differ = version_differences()
+    except Exception:  # noqa: BLE001 -- a hint must never break the self-check
+        differ = []
+    if not differ and not any(smells_like_version_clash(d) for d in details):
+        return []
+    why = f" ({'; '.join(differ)})" if differ else ""
+    return [f"  This may be a version clash{why}: an API that differs between versions of "
+            "gymnasium, torch or numpy. Run `./dev grader doctor` (or `grader doctor`) in a terminal "
+            "to see what differs from the course's set-up."]
