@@ -5,6 +5,11 @@ grader with its public checks, the set-up files -- and removes, with one
 :mod:`ast` pass over each suite file, every check declared
 ``visibility="hidden"``. Nothing else changes: the in-notebook ``check()``
 then runs exactly the public checks that the full grader runs.
+
+Its README is the student's (``docs/student_README.md``: set-up, the notebooks, ``check()``,
+handing in, ``grader doctor``), not the repository's, whose instructor and contributor sections
+name commands that need what the bundle leaves out (``grader solve``, ``./dev test``). The table
+of notebooks is taken from the repository's README, so that it is written once.
 """
 
 from __future__ import annotations
@@ -16,7 +21,8 @@ from pathlib import Path
 from grader.registry import SUITES_DIR, check_decorator
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-SHIPPED = ("course", "grader", "notebooks", "pyproject.toml", "dev", "README.md")
+SHIPPED = ("course", "grader", "notebooks", "pyproject.toml", "dev")
+STUDENT_README = REPO_ROOT / "docs" / "student_README.md"
 
 
 def _is_hidden(node: ast.stmt) -> bool:
@@ -41,6 +47,19 @@ def strip_hidden_checks(source: str) -> str:
     return "\n".join(kept)
 
 
+def notebooks_table(readme: str) -> str:
+    """The first Markdown table of ``readme`` (the repository's list of notebooks)."""
+    lines = readme.split("\n")
+    start = next(i for i, line in enumerate(lines) if line.startswith("|"))
+    end = next((i for i in range(start, len(lines)) if not lines[i].startswith("|")), len(lines))
+    return "\n".join(lines[start:end])
+
+
+def student_readme() -> str:
+    table = notebooks_table((REPO_ROOT / "README.md").read_text())
+    return STUDENT_README.read_text().replace("{notebooks}", table)
+
+
 def write_bundle(out: Path) -> Path:
     out = Path(out)
     if out.exists():
@@ -53,6 +72,7 @@ def write_bundle(out: Path) -> Path:
         else:
             out.mkdir(parents=True, exist_ok=True)
             shutil.copy2(src, out / name)
+    (out / "README.md").write_text(student_readme())
     for file in (out / "grader" / SUITES_DIR.name).rglob("test_*.py"):
         file.write_text(strip_hidden_checks(file.read_text()))
     return out

@@ -44,3 +44,16 @@ for name in ("policy_evaluation", "bellman_optimality_backup", "greedy_policy"):
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "public checks passed" in proc.stdout
+
+
+def test_bundle_readme_is_for_students(tmp_path):
+    out = write_bundle(tmp_path / "bundle")
+    readme = (out / "README.md").read_text()
+    for needed in ("./dev lab", 'check("policy_evaluation")', "Handing in", "grader doctor"):
+        assert needed in readme, needed
+    # nothing that needs what the bundle leaves out, nothing for instructors
+    for absent in ("grader solve", "solutions/", "./dev test", "For instructors", "--gradebook", "{notebooks}"):
+        assert absent not in readme, absent
+    for nb in (out / "notebooks").glob("*.ipynb"):  # the table names every notebook shipped
+        assert f"| {nb.stem[:2]} |" in readme, nb.stem
+    assert (out / "pyproject.toml").is_file() and (out / "grader" / "fingerprints.json").is_file()
