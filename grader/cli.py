@@ -1,14 +1,22 @@
 """``grader``: grade submissions and build notebooks.
 
-    grader check SUBMISSION...      grade notebooks or .py files (--json, --gradebook FILE)
+    grader check PATH...            grade files, globs and folders (recursively *.ipynb, *.py) in one
+                                    pool of submission x exercise jobs (--jobs, default: all cores);
+                                    --gradebook CSV written as it goes, --resume, --json, --stats
+    grader stats BOOK_OR_JSON       cohort analytics: score distributions, per-check pass rates, the
+                                    most frequent failures (--plot PNG)
+    grader gradescope NB --out DIR  write DIR/autograder.zip, Gradescope's autograder for notebook NB
+    grader doctor [--record]        compare this environment with the course's (versions, rollout
+                                    fingerprints, MuJoCo rendering, the course package)
     grader solve [NOTEBOOK...]      write solved notebooks (default: all) to build/solved/
     grader stubs [--write] [NB...]  check (or rewrite) the student stubs against solutions/
     grader list                     the suites, their exercises and points
     grader bundle OUT               write the student bundle (no solutions, no hidden checks)
 
-Exit status of ``check``: 0 when every submission was graded -- an unreadable
-or broken submission is graded too, with 0 points and a message --, 2 on a
-usage error. It does not say whether a student passed.
+Exit status of ``check``: 0 when grading ran -- an unreadable or broken submission is graded
+too, with 0 of its notebook's points and the reason --, 2 on a usage error (nothing to grade,
+--resume without --gradebook, a gradebook that is not one), 130 when interrupted. It does not
+say whether a student passed. ``doctor``: 0 when everything matches, 1 when something differs.
 """
 
 from __future__ import annotations

@@ -242,3 +242,14 @@ def test_progress_line():
     quiet = Progress(4, stream=io.StringIO())  # not a terminal: nothing drawn
     quiet.advance(failed=False)
     assert quiet.stream.getvalue() == ""
+
+
+def test_stats_after_a_batch_and_quiet_json(batch, capsys):
+    import json
+
+    p = batch["paths"]
+    assert main(["check", str(p["eve"]), str(p["zed"]), "--json", "--stats"]) == 0
+    out, err = capsys.readouterr()
+    data = json.loads(out)  # stdout is the JSON and nothing else: no bar, no stats
+    assert [d["path"] for d in data] == [str(p["eve"]), str(p["zed"])]
+    assert "01_mdp: 2 submissions (1 unreadable)" in err and "\r" not in err
