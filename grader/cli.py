@@ -205,7 +205,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="write a gradebook as the batch goes (one row per submission; full reports "
                         "beside it in CSV's name .reports.jsonl)")
     p.add_argument("--resume", action="store_true",
-                   help="skip the submissions already in --gradebook and append the rest")
+                   help="skip the submissions already in --gradebook and append the rest (run it from the "
+                        "same folder, with the same paths: submissions are recognised by their path)")
     p.add_argument("--stats", action="store_true", help="after the batch, print the cohort's statistics")
     p.add_argument("--brief", action="store_true", help="exercise totals only, no per-check lines")
     p.add_argument("--jobs", type=int, default=None,
