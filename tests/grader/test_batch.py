@@ -24,6 +24,9 @@ from grader.gradebook import Gradebook, read_rows
 from grader.progress import Progress
 from grader.registry import load_suite
 
+# The module compares a batch's wall time on 1 and 2 jobs: it runs alone, after the parallel tests.
+pytestmark = pytest.mark.serial
+
 REPO = Path(__file__).resolve().parents[2]
 NB01 = REPO / "notebooks" / "01_mdp.ipynb"
 SUITE = load_suite("nb01_mdp")
