@@ -108,7 +108,7 @@ def _compare(submission, reference, env_id, seed, value_coef, entropy_coef):
             raise Hint(f"the gradient on {name} differs" + (" (it got none)" if g.abs().sum() == 0 else ""))
 
 
-@check(exercise="a2c_loss", points=4, visibility="hidden", timeout=60, after_others=True,
+@check(exercise="a2c_loss", points=4, visibility="hidden", timeout=50, after_others=True,
        message="Inside the course's A2C (CartPole-v1, 16 workers x 8 steps, the course's default networks and "
                "hyper-parameters, the reference GAE), your loss should make the greedy policy reach a mean "
                "evaluation return of 475 (5 episodes) within 60,000 environment steps for a majority of 3 seeds.")

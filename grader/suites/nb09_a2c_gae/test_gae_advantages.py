@@ -114,7 +114,7 @@ def test_no_gradient(submission, reference):
     assert_close(mine[0].detach(), _run(reference.gae_advantages, case)[0])
 
 
-@check(exercise="gae_advantages", points=4, visibility="hidden", timeout=60, after_others=True,
+@check(exercise="gae_advantages", points=4, visibility="hidden", timeout=50, after_others=True,
        message="Inside the course's A2C (CartPole-v1, 16 workers x 8 steps, the course's default networks and "
                "hyper-parameters, the reference loss), your advantages should make the greedy policy reach a "
                "mean evaluation return of 475 (5 episodes) within 60,000 environment steps for a majority of 3 "
