@@ -21,7 +21,7 @@ BUGS = [
     ("linear_epsilon", "no clip: keeps falling below eps_end", """
         def linear_epsilon(step, eps_start, eps_end, decay_steps):
             return eps_start - (eps_start - eps_end) * step / decay_steps
-        """, {"test_flat_after_decay", "test_monotone_and_bounded"}),
+        """, {"test_stays_at_eps_end", "test_flat_after_decay", "test_monotone_and_bounded"}),
     ("linear_epsilon", "integer division step // decay_steps", """
         def linear_epsilon(step, eps_start, eps_end, decay_steps):
             fraction = min(step // decay_steps, 1)
@@ -177,7 +177,14 @@ BUGS = [
             probs = p / p.sum()
             weights = (len(td_errors) * probs) ** (-beta)
             return probs, weights / weights.max()
-        """, {"test_probabilities_match_reference"}),
+        """, {"test_eps_inside_the_power", "test_probabilities_match_reference"}),
+    ("prioritized_sampling", "eps added after the power", """
+        def prioritized_sampling(td_errors, alpha, beta, eps=1e-6):
+            p = np.abs(td_errors) ** alpha + eps
+            probs = p / p.sum()
+            weights = (len(td_errors) * probs) ** (-beta)
+            return probs, weights / weights.max()
+        """, {"test_eps_inside_the_power", "test_probabilities_match_reference"}),
     # -------------------------------------------------- non-answers (ALL: every check fails)
     ("linear_epsilon", "linear_epsilon left empty (returns None)", """
         def linear_epsilon(step, eps_start, eps_end, decay_steps):

@@ -13,11 +13,11 @@ BUGS = [
     ("ou_noise_step", "OU noise without sqrt(dt)", """
         def ou_noise_step(x, theta, mu, sigma, dt, rng):
             return x + theta * (mu - x) * dt + sigma * rng.standard_normal(x.shape)
-        """, {"test_one_step_mean_and_variance"}),
+        """, {"test_noise_scale_is_sigma_sqrt_dt", "test_one_step_mean_and_variance"}),
     ("ou_noise_step", "OU noise scaled by dt instead of sqrt(dt)", """
         def ou_noise_step(x, theta, mu, sigma, dt, rng):
             return x + theta * (mu - x) * dt + sigma * dt * rng.standard_normal(x.shape)
-        """, {"test_one_step_mean_and_variance"}),
+        """, {"test_noise_scale_is_sigma_sqrt_dt", "test_one_step_mean_and_variance"}),
     ("ou_noise_step", "mean reversion without dt", """
         def ou_noise_step(x, theta, mu, sigma, dt, rng):
             return x + theta * (mu - x) + sigma * np.sqrt(dt) * rng.standard_normal(x.shape)

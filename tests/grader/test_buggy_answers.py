@@ -34,14 +34,15 @@ BUGS = [
                 if np.max(np.abs(V_new - V)) < tol:
                     return V_new
                 V = V_new
-        """, {"test_terminal_states", "test_hand_computed_two_state"}),
+        """, {"test_terminal_states", "test_hand_computed_two_state", "test_hand_computed_stochastic_policy"}),
     ("01_mdp", "policy_evaluation", "max over actions instead of the policy's average", """
         def policy_evaluation(mdp, policy, tol=1e-10):
             V = np.zeros(mdp.n_states)
             for _ in range(10000):
                 V = np.where(mdp.terminal, 0, (mdp.R + mdp.gamma * mdp.P @ V).max(axis=1))
             return V
-        """, {"test_matches_exact_solution_on_random_mdps", "test_frozen_lake_uniform_policy"}),
+        """, {"test_hand_computed_stochastic_policy", "test_matches_exact_solution_on_random_mdps",
+              "test_frozen_lake_uniform_policy"}),
     ("01_mdp", "bellman_optimality_backup", "mean over actions instead of max", """
         def bellman_optimality_backup(mdp, V):
             V = np.where(mdp.terminal, 0, V)
@@ -51,6 +52,10 @@ BUGS = [
         def bellman_optimality_backup(mdp, V):
             return np.where(mdp.terminal, 0, (mdp.R + mdp.gamma * mdp.P @ V).max(axis=1))
         """, {"test_terminal_states"}),
+    ("01_mdp", "bellman_optimality_backup", "no terminal masking at all", """
+        def bellman_optimality_backup(mdp, V):
+            return (mdp.R + mdp.gamma * mdp.P @ V).max(axis=1)
+        """, {"test_hand_computed_backup", "test_terminal_states"}),
     ("01_mdp", "bellman_optimality_backup", "updates V in place", """
         def bellman_optimality_backup(mdp, V):
             V[mdp.terminal] = 0
@@ -60,7 +65,7 @@ BUGS = [
     ("01_mdp", "greedy_policy", "ignores the reward (argmax of expected next value)", """
         def greedy_policy(mdp, V):
             return np.argmax(mdp.P @ np.where(mdp.terminal, 0, V), axis=1)
-        """, {"test_optimal_on_random_mdps"}),
+        """, {"test_reward_counts", "test_optimal_on_random_mdps"}),
     ("01_mdp", "greedy_policy", "argmax over the wrong axis", """
         def greedy_policy(mdp, V):
             return np.argmax(mdp.R + mdp.gamma * mdp.P @ V, axis=0)
@@ -287,6 +292,18 @@ def test_bug_is_caught_by_the_check_that_names_it(graded, notebook, exercise, bu
         assert must_fail <= failed, f"{bug}: expected {must_fail} to fail, failed: {failed}"
     assert ex.points < load_suite("nb" + notebook).points_for(exercise)
     assert all(c.feedback for c in ex.checks if c.status != "passed")
+
+
+# What the feedback of a public check must say about a bug (the student reads it in the notebook's check()).
+MUST_SAY = {"terminal states not masked": "state 1 is terminal", "no terminal masking at all": "state 1 is terminal"}
+SAYING = [(n, e, bug, src, MUST_SAY[bug]) for n, e, bug, src, _ in BUGS if bug in MUST_SAY]
+
+
+@pytest.mark.parametrize("notebook, exercise, bug, source, text", SAYING, ids=[b[2] for b in SAYING])
+def test_feedback_names_the_mistake(graded, notebook, exercise, bug, source, text):
+    ex = graded[notebook, exercise, source]
+    feedback = [c.feedback for c in ex.checks if c.status != "passed" and text in c.feedback]
+    assert feedback, f"{bug}: no check's feedback says {text!r}: {[c.feedback for c in ex.checks]}"
 
 
 @pytest.mark.parametrize("notebook, exercise, source", CORRECT, ids=[f"{c[1]}-alternative" for c in CORRECT])

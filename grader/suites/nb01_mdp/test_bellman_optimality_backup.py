@@ -29,10 +29,14 @@ def _as_values(out, mdp):
 
 
 @check(exercise="bellman_optimality_backup", points=2, visibility="public",
-       message="One backup from V = [10, 0] on the two-state MDP (gamma = 0.5) must give "
-               "[max(1 + 0.5 * 10, 0 + 0.5 * 0), 0] = [6, 0].")
+       message="One backup from V = [10, 0] on the two-state MDP (gamma = 0.5; state 1 is terminal) must "
+               "give [max(1 + 0.5 * 10, 0 + 0.5 * 0), 0] = [6, 0].")
 def test_hand_computed_backup(submission):
     out = _backup(submission, two_state_mdp(0.5), np.array([10.0, 0.0]))
+    if abs(out[1]) > 1e-9:
+        raise Hint(f"your (T* V)(1) = {out[1]:.6g}, but state 1 is terminal (mdp.terminal = [False, True]): "
+                   "the backup must return 0 there (its row of R pays 5, which must never count); mask with "
+                   "mdp.terminal")
     np.testing.assert_allclose(out, [6.0, 0.0], atol=1e-9)
 
 

@@ -38,6 +38,18 @@ def test_hand_computed(submission):
     assert _actions(submission, two_state_mdp(0.5), np.array([-4.0, 0.0]))[0] == 1, "V = [-4, 0]"
 
 
+@check(exercise="greedy_policy", points=1, visibility="public",
+       message="The reward counts: in the two-state MDP with V = [-1, 0] (gamma = 0.5), staying (action 0) is "
+               "worth R(0, 0) + 0.5 * V(0) = 1 + 0.5 * (-1) = 0.5 and leaving (action 1) 0 + 0.5 * 0 = 0, so state "
+               "0 must get action 0. Comparing the next states' values alone (-1 against 0) picks action 1: "
+               "rank actions by R(s, a) + gamma * sum_s' P(s'|s, a) V(s').")
+def test_reward_counts(submission):
+    assert _actions(submission, two_state_mdp(0.5), np.array([-1.0, 0.0]))[0] == 0, "V = [-1, 0]"
+    if _actions(submission, two_state_mdp(0.5), np.array([-4.0, 0.0]))[0] != 1:  # a constant action 0 is no policy
+        raise Hint("with V = [-4, 0] leaving (action 1, worth 0) beats staying (action 0, worth 1 + 0.5 * (-4) = -1), "
+                   "but your policy stays: the reward counts only once the policy follows the values")
+
+
 @check(exercise="greedy_policy", points=2, visibility="public",
        message="Greedy with respect to the labyrinth's V*, your policy must reach the goal from every cell "
                "by a shortest path.")

@@ -19,11 +19,32 @@ def _shape_hint(V, mdp):
 
 @check(exercise="policy_evaluation", points=2, visibility="public",
        message="On a two-state MDP where state 0 pays 1 forever (gamma = 0.5), V(0) must be "
-               "1 / (1 - gamma) = 2 and the terminal state must be worth 0.")
+               "1 / (1 - gamma) = 2, and state 1, which is terminal, must be worth 0.")
 def test_hand_computed_two_state(submission):
     mdp = two_state_mdp(gamma=0.5)
     V = _shape_hint(submission.policy_evaluation(mdp, np.array([[1.0, 0.0], [0.5, 0.5]]), 1e-10), mdp)
+    _terminal_hint(V)
     np.testing.assert_allclose(V, [2.0, 0.0], atol=1e-6)
+
+
+@check(exercise="policy_evaluation", points=1, visibility="public",
+       message="On the two-state MDP (gamma = 0.5), the policy that stays or leaves state 0 with probability "
+               "1/2 each is worth V(0) = 0.5 * (1 + 0.5 * V(0)) + 0.5 * 0, so V(0) = 2/3. Average over the "
+               "actions with weights pi(a|s); the max over actions gives V*(0) = 2, the value of the best "
+               "policy, not of this one.")
+def test_hand_computed_stochastic_policy(submission):
+    mdp = two_state_mdp(gamma=0.5)
+    V = _shape_hint(submission.policy_evaluation(mdp, np.array([[0.5, 0.5], [0.5, 0.5]]), 1e-10), mdp)
+    _terminal_hint(V)
+    assert abs(V[0] - 2 / 3) < 1e-6, f"your V(0) = {V[0]:.6g}"
+
+
+def _terminal_hint(V):
+    """The two-state MDP's state 1 is terminal: say so by name when its value is not 0."""
+    if abs(V[1]) > 1e-6:
+        raise Hint(f"your V(1) = {V[1]:.6g}, but state 1 is terminal (mdp.terminal = [False, True]) and must be "
+                   "worth 0: its row of R (which pays 5) must never count, and no value may flow out of it "
+                   "(mask with mdp.terminal)")
 
 
 @check(exercise="policy_evaluation", points=1, visibility="public",

@@ -44,6 +44,20 @@ def test_midpoint(submission):
     assert abs(_eps(submission, 2_500, 1.0, 0.05, 10_000) - 0.7625) < 1e-9
 
 
+@check(exercise="linear_epsilon", points=1, visibility="public",
+       message="After decay_steps epsilon stays at eps_end: with eps_start = 1, eps_end = 0.05 and decay_steps = "
+               "10000, epsilon(20000) = 0.05, not 1 - 2 * 0.95 = -0.9 (a negative epsilon never explores). Clip "
+               "the fraction of the decay at 1: min(step / decay_steps, 1).")
+def test_stays_at_eps_end(submission):
+    eps0 = _eps(submission, 0, 1.0, 0.05, 10_000)
+    if abs(eps0 - 1.0) > 1e-9:  # a constant eps_end stays at eps_end too, but it is no schedule
+        raise Hint(f"epsilon(0) = {eps0:.6g}; the schedule must start at eps_start = 1 (staying at eps_end "
+                   "afterwards counts once it does)")
+    for step in (10_001, 20_000, 1_000_000):
+        eps = _eps(submission, step, 1.0, 0.05, 10_000)
+        assert abs(eps - 0.05) < 1e-9, f"your epsilon({step}) = {eps:.6g}"
+
+
 @check(exercise="linear_epsilon", points=2, visibility="hidden",
        message="After decay_steps, epsilon must stay at eps_end for ever (neither keep falling below it "
                "nor creep back up): clip the fraction of the decay at 1, min(step / decay_steps, 1). (This "

@@ -30,6 +30,17 @@ def test_hand_computed(submission):
 
 
 @check(exercise="prioritized_sampling", points=1, visibility="public",
+       message="eps goes inside the power: p_i = |delta_i| + eps, then P(i) = p_i^alpha / sum_k p_k^alpha. TD "
+               "errors [0, 3] with eps = 1, alpha = 0.5, beta = 1: priorities [1, 4], p^alpha = [1, 2], P = "
+               "[1/3, 2/3]; N * P = [2/3, 4/3], weights [1.5, 0.75] / 1.5 = [1, 0.5]. Adding eps after the "
+               "power (|delta|^alpha + eps = [1, 2.732]) gives P = [0.268, 0.732].")
+def test_eps_inside_the_power(submission):
+    probs, weights = _sample(submission, [0.0, 3.0], 0.5, 1.0, eps=1.0)
+    assert np.allclose(probs, [1 / 3, 2 / 3], atol=1e-5), f"your probs = {show(probs)}"
+    assert np.allclose(weights, [1.0, 0.5], atol=1e-5), f"your weights = {show(weights)}"
+
+
+@check(exercise="prioritized_sampling", points=1, visibility="public",
        message="The probabilities must be non-negative and sum to 1, and the importance weights must lie in "
                "(0, 1] with a maximum of exactly 1 (divide them by their maximum); td_errors must not be "
                "modified. A larger |delta| must give a larger probability and a smaller weight.")

@@ -46,6 +46,22 @@ def test_mean_reversion_without_noise(submission):
 
 
 @check(exercise="ou_noise_step", points=1, visibility="public",
+       message="The noise term is sigma * sqrt(dt) * z: its variance over a step of length dt is sigma^2 * dt. "
+               "From x = 0 (= mu, so there is no pull) with sigma = 0.5 and dt = 0.04, one step in 4000 action "
+               "dimensions must have a standard deviation of about 0.5 * sqrt(0.04) = 0.1 (sigma * dt gives "
+               "0.02, sigma alone 0.5).")
+def test_noise_scale_is_sigma_sqrt_dt(submission):
+    x = np.zeros(4000)  # one draw per dimension: 4000 independent samples of one step
+    out = _step(submission, x, 0.15, 0.0, 0.5, 0.04, np.random.default_rng(11))
+    std = out.std(ddof=1)
+    if std == 0:
+        raise Hint("x_next is the same in every dimension: draw one standard normal per dimension, "
+                   "rng.standard_normal(x.shape)")
+    # 5 standard errors of a sample std (0.1 / sqrt(2 * 3999) = 0.0011): a right answer fails with p < 1e-6
+    assert abs(std - 0.1) < 5 * 0.1 / np.sqrt(2 * (len(x) - 1)), f"your step's standard deviation = {std:.4g}"
+
+
+@check(exercise="ou_noise_step", points=1, visibility="public",
        message="Return a new array and leave x unchanged: `x += ...` (or x[:] = ...) overwrites the "
                "caller's noise state. Write x_next = x + ... instead. (This check counts once x_next is one "
                "small step away from x.)")
