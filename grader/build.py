@@ -1,7 +1,9 @@
 """One source for every answer: stubs and solved notebooks from ``solutions/``.
 
 * The stub of an exercise is its reference solution's signature and docstring
-  followed by ``raise NotImplementedError``; the student notebook's exercise
+  followed by ``raise NotImplementedError("exercise N: ...")``, a message that
+  names the exercise and what to do (N is its place in the suite's
+  ``EXERCISES``, the notebook's numbering); the student notebook's exercise
   cell must be exactly that (``grader stubs --check`` and the test suite fail
   on drift, ``grader stubs --write`` repairs it).
 * The solved notebook is the student notebook with every exercise cell
@@ -32,8 +34,9 @@ def solution_sources(suite: Suite) -> dict[str, str]:
     return {name: inspect.getsource(getattr(module, name)).rstrip() + "\n" for name in suite.exercises}
 
 
-def stub_from_solution(source: str) -> str:
-    """Signature and docstring of ``source``'s function, then ``raise NotImplementedError``."""
+def stub_from_solution(source: str, number: int | None = None) -> str:
+    """Signature and docstring of ``source``'s function, then ``raise NotImplementedError(...)`` with
+    a message for the student who calls it before writing it (exercise ``number``)."""
     tree = ast.parse(source)
     fn = tree.body[0]
     if not isinstance(fn, ast.FunctionDef) or ast.get_docstring(fn) is None:
@@ -42,7 +45,9 @@ def stub_from_solution(source: str) -> str:
     doc_end = fn.body[0].end_lineno  # the docstring is the first statement
     head = "\n".join(lines[:doc_end])
     indent = " " * fn.body[0].col_offset
-    return f"{head}\n{indent}raise NotImplementedError\n"
+    exercise = f"exercise {number}" if number else "this exercise"
+    message = f"{exercise}: write `{fn.name}` in place of this line, run its cell, then check(\"{fn.name}\")"
+    return f"{head}\n{indent}raise NotImplementedError({message!r})\n"
 
 
 def _suite_of(nb_path: Path) -> Suite:
@@ -81,7 +86,7 @@ def _replace_exercises(nb_path: Path, make_source) -> nbformat.NotebookNode:
     if missing:
         raise ValueError(f"{nb_path}: no exercise cell for {sorted(missing)}")
     for name, i in cells.items():
-        nb.cells[i].source = make_source(sources[name]).rstrip("\n")
+        nb.cells[i].source = make_source(sources[name], suite.exercises.index(name) + 1).rstrip("\n")
         nb.cells[i].metadata.setdefault("course", {})["exercise"] = name
     return nb
 
@@ -95,7 +100,7 @@ def solved_notebook(nb_path: Path) -> nbformat.NotebookNode:
     that text becomes the cell's stored output, which nbval compares (after
     tests/nbval_sanitize.cfg) with what the cell prints.
     """
-    nb = _replace_exercises(nb_path, lambda src: src)
+    nb = _replace_exercises(nb_path, lambda src, number: src)
     for cell in nb.cells:
         expected = cell.metadata.get("course", {}).get("expected_stdout") if cell.cell_type == "code" else None
         if expected is not None:

@@ -64,5 +64,7 @@ def test_stubs_are_signature_docstring_and_raise():
     src = build.solution_sources(load_suite("nb01_mdp"))["greedy_policy"]
     stub = build.stub_from_solution(src)
     assert stub.startswith("def greedy_policy(mdp: TabularMDP, V: np.ndarray) -> np.ndarray:")
-    assert stub.rstrip().endswith("raise NotImplementedError")
+    assert build.stub_from_solution(src, 3).rstrip().endswith(
+        """raise NotImplementedError('exercise 3: write `greedy_policy` in place of this line, run its cell, """
+        """then check("greedy_policy")')""")
     assert "argmax" not in stub.split('"""')[-1]  # no solution code after the docstring
