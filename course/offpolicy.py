@@ -55,7 +55,7 @@ class DDPGConfig(ActorCriticConfig):
 
     noise: str = "ou"  # "ou" (Ornstein-Uhlenbeck, as in the paper) or "gaussian"
     sigma: float = 0.2  # noise scale, in units of the action box's half-width
-    theta: float = 0.15  # OU mean reversion
+    kappa: float = 0.15  # OU mean-reversion rate (the DDPG paper's theta; renamed: theta is the actor's weights)
     dt: float = 1e-2  # OU time step
 
 
@@ -124,7 +124,7 @@ class DDPGAgent:
         c = self.config
         if c.noise == "gaussian":
             return _explore(self, c.sigma * self.rng.standard_normal(self.act_dim), obs)
-        self.noise_state = np.asarray(self.ou_step(self.noise_state, c.theta, 0.0, c.sigma, c.dt, self.rng))
+        self.noise_state = np.asarray(self.ou_step(self.noise_state, c.kappa, 0.0, c.sigma, c.dt, self.rng))
         return _explore(self, self.noise_state, obs)
 
     def policy(self, obs: np.ndarray) -> np.ndarray:

@@ -7,13 +7,13 @@ import torch.nn.functional as F
 from course.replay import Batch
 
 
-def ou_noise_step(x: np.ndarray, theta: float, mu: float, sigma: float, dt: float,
+def ou_noise_step(x: np.ndarray, kappa: float, x_bar: float, sigma: float, dt: float,
                   rng: np.random.Generator) -> np.ndarray:
     """One Euler-Maruyama step of the Ornstein-Uhlenbeck process, per action dimension:
 
-        x' = x + theta * (mu - x) * dt + sigma * sqrt(dt) * z,    z ~ N(0, I)
+        x' = x + kappa * (x_bar - x) * dt + sigma * sqrt(dt) * z,    z ~ N(0, I)
 
-    The process is pulled back towards ``mu`` at rate ``theta``, so successive
+    The process is pulled back towards its mean ``x_bar`` at rate ``kappa``, so successive
     noise values are correlated in time (useful for exploring with inertia).
     Draw z from ``rng`` (``rng.standard_normal``), one value per dimension.
 
@@ -23,7 +23,7 @@ def ou_noise_step(x: np.ndarray, theta: float, mu: float, sigma: float, dt: floa
     Returns:
         x_next: (act_dim,) float; ``x`` itself is left unchanged.
     """
-    return x + theta * (mu - x) * dt + sigma * np.sqrt(dt) * rng.standard_normal(x.shape)
+    return x + kappa * (x_bar - x) * dt + sigma * np.sqrt(dt) * rng.standard_normal(x.shape)
 
 
 def soft_update(target: torch.nn.Module, online: torch.nn.Module, tau: float) -> None:

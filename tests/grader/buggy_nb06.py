@@ -11,29 +11,29 @@ ALL = "ALL"  # in place of the checks that must fail: every check must, the exer
 
 BUGS = [
     ("ou_noise_step", "OU noise without sqrt(dt)", """
-        def ou_noise_step(x, theta, mu, sigma, dt, rng):
-            return x + theta * (mu - x) * dt + sigma * rng.standard_normal(x.shape)
+        def ou_noise_step(x, kappa, x_bar, sigma, dt, rng):
+            return x + kappa * (x_bar - x) * dt + sigma * rng.standard_normal(x.shape)
         """, {"test_noise_scale_is_sigma_sqrt_dt", "test_one_step_mean_and_variance"}),
     ("ou_noise_step", "OU noise scaled by dt instead of sqrt(dt)", """
-        def ou_noise_step(x, theta, mu, sigma, dt, rng):
-            return x + theta * (mu - x) * dt + sigma * dt * rng.standard_normal(x.shape)
+        def ou_noise_step(x, kappa, x_bar, sigma, dt, rng):
+            return x + kappa * (x_bar - x) * dt + sigma * dt * rng.standard_normal(x.shape)
         """, {"test_noise_scale_is_sigma_sqrt_dt", "test_one_step_mean_and_variance"}),
     ("ou_noise_step", "mean reversion without dt", """
-        def ou_noise_step(x, theta, mu, sigma, dt, rng):
-            return x + theta * (mu - x) + sigma * np.sqrt(dt) * rng.standard_normal(x.shape)
+        def ou_noise_step(x, kappa, x_bar, sigma, dt, rng):
+            return x + kappa * (x_bar - x) + sigma * np.sqrt(dt) * rng.standard_normal(x.shape)
         """, {"test_mean_reversion_without_noise", "test_one_step_mean_and_variance"}),
     ("ou_noise_step", "OU noise from the global np.random", """
-        def ou_noise_step(x, theta, mu, sigma, dt, rng):
-            return x + theta * (mu - x) * dt + sigma * np.sqrt(dt) * np.random.randn(*x.shape)
+        def ou_noise_step(x, kappa, x_bar, sigma, dt, rng):
+            return x + kappa * (x_bar - x) * dt + sigma * np.sqrt(dt) * np.random.randn(*x.shape)
         """, {"test_uses_the_given_rng"}),
     ("ou_noise_step", "OU step modifies x in place", """
-        def ou_noise_step(x, theta, mu, sigma, dt, rng):
-            x += theta * (mu - x) * dt + sigma * np.sqrt(dt) * rng.standard_normal(x.shape)
+        def ou_noise_step(x, kappa, x_bar, sigma, dt, rng):
+            x += kappa * (x_bar - x) * dt + sigma * np.sqrt(dt) * rng.standard_normal(x.shape)
             return x
         """, {"test_x_is_left_unchanged"}),
     ("ou_noise_step", "one noise draw shared by all dimensions", """
-        def ou_noise_step(x, theta, mu, sigma, dt, rng):
-            return x + theta * (mu - x) * dt + sigma * np.sqrt(dt) * rng.standard_normal()
+        def ou_noise_step(x, kappa, x_bar, sigma, dt, rng):
+            return x + kappa * (x_bar - x) * dt + sigma * np.sqrt(dt) * rng.standard_normal()
         """, {"test_independent_noise_per_dimension"}),
     ("soft_update", "tau applied the wrong way round", """
         def soft_update(target, online, tau):
@@ -127,15 +127,15 @@ BUGS = [
         """, {"test_hand_computed", "test_value_and_actor_gradient_match_reference"}),
     # -------------------------------------------------- non-answers (ALL: every check fails)
     ("ou_noise_step", "ou_noise_step left empty (returns None)", """
-        def ou_noise_step(x, theta, mu, sigma, dt, rng):
+        def ou_noise_step(x, kappa, x_bar, sigma, dt, rng):
             pass
         """, ALL),
     ("ou_noise_step", "ou_noise_step returns nan", """
-        def ou_noise_step(x, theta, mu, sigma, dt, rng):
+        def ou_noise_step(x, kappa, x_bar, sigma, dt, rng):
             return np.full(x.shape, np.nan)
         """, ALL),
     ("ou_noise_step", "ou_noise_step returns a copy of x", """
-        def ou_noise_step(x, theta, mu, sigma, dt, rng):
+        def ou_noise_step(x, kappa, x_bar, sigma, dt, rng):
             return x.copy()
         """, ALL),
     ("soft_update", "soft_update left empty (updates nothing)", """
@@ -182,10 +182,10 @@ BUGS = [
 
 CORRECT = [
     ("ou_noise_step", """
-        def ou_noise_step(x, theta, mu, sigma, dt, rng):
+        def ou_noise_step(x, kappa, x_bar, sigma, dt, rng):
             out = np.empty_like(x, dtype=float)
             for i in range(len(x)):
-                out[i] = x[i] + theta * (mu - x[i]) * dt + rng.normal(0.0, sigma * dt ** 0.5)
+                out[i] = x[i] + kappa * (x_bar - x[i]) * dt + rng.normal(0.0, sigma * dt ** 0.5)
             return out
         """),
     ("soft_update", """

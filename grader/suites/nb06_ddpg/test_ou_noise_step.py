@@ -1,6 +1,6 @@
-"""Checks for ``ou_noise_step(x, theta, mu, sigma, dt, rng) -> x_next``.
+"""Checks for ``ou_noise_step(x, kappa, x_bar, sigma, dt, rng) -> x_next``.
 
-One step from a fixed x is Gaussian with mean x + theta (mu - x) dt and variance
+One step from a fixed x is Gaussian with mean x + kappa (x_bar - x) dt and variance
 sigma^2 dt in every dimension. The statistical checks use fixed seeds and
 N = 4000 steps, with a tolerance of 5 standard errors per statistic (mean:
 sqrt(sigma^2 dt / N); variance: sigma^2 dt sqrt(2 / (N - 1))), so a correct
@@ -15,8 +15,8 @@ N = 4000
 X = np.array([1.0, -0.5, 0.0, 2.0, -1.5, 0.3])  # a different current noise in each dimension
 
 
-def _step(submission, x, theta, mu, sigma, dt, rng):
-    return _valid(submission.ou_noise_step(x, theta, mu, sigma, dt, rng), x)
+def _step(submission, x, kappa, x_bar, sigma, dt, rng):
+    return _valid(submission.ou_noise_step(x, kappa, x_bar, sigma, dt, rng), x)
 
 
 def _valid(out, x):
@@ -30,15 +30,15 @@ def _valid(out, x):
     return out
 
 
-def _steps(submission, x, theta, mu, sigma, dt, seed, n=N):
+def _steps(submission, x, kappa, x_bar, sigma, dt, seed, n=N):
     rng = np.random.default_rng(seed)
-    outs = calls(submission.ou_noise_step, [(x.copy(), theta, mu, sigma, dt, rng) for _ in range(n)])
+    outs = calls(submission.ou_noise_step, [(x.copy(), kappa, x_bar, sigma, dt, rng) for _ in range(n)])
     return np.stack([_valid(out, x) for out in outs])  # (n, act_dim)
 
 
 @check(exercise="ou_noise_step", points=2, visibility="public",
-       message="With sigma = 0 one step is the mean reversion alone: x' = x + theta * (mu - x) * dt. From "
-               "x = [1, -2, 0.5] with theta = 0.15, mu = 0.5, dt = 0.1 that is [0.9925, -1.9625, 0.5].")
+       message="With sigma = 0 one step is the mean reversion alone: x' = x + kappa * (x_bar - x) * dt. From "
+               "x = [1, -2, 0.5] with kappa = 0.15, x_bar = 0.5, dt = 0.1 that is [0.9925, -1.9625, 0.5].")
 def test_mean_reversion_without_noise(submission):
     x = np.array([1.0, -2.0, 0.5])
     out = _step(submission, x, 0.15, 0.5, 0.0, 0.1, np.random.default_rng(0))
@@ -47,7 +47,7 @@ def test_mean_reversion_without_noise(submission):
 
 @check(exercise="ou_noise_step", points=1, visibility="public",
        message="The noise term is sigma * sqrt(dt) * z: its variance over a step of length dt is sigma^2 * dt. "
-               "From x = 0 (= mu, so there is no pull) with sigma = 0.5 and dt = 0.04, one step in 4000 action "
+               "From x = 0 (= x_bar, so there is no pull) with sigma = 0.5 and dt = 0.04, one step in 4000 action "
                "dimensions must have a standard deviation of about 0.5 * sqrt(0.04) = 0.1 (sigma * dt gives "
                "0.02, sigma alone 0.5).")
 def test_noise_scale_is_sigma_sqrt_dt(submission):
@@ -71,25 +71,25 @@ def test_x_is_left_unchanged(submission):
     np.testing.assert_array_equal(x, X)
     # leaving x alone counts only for a step: x_next moves, but only a little (by about sigma * sqrt(dt) = 0.02)
     if np.array_equal(out, X) or np.abs(out - X).max() > 1.0:
-        raise Hint(f"x_next = {np.round(out, 3).tolist()} from x = {X.tolist()} (theta = 0.15, mu = 0, sigma = 0.2, "
+        raise Hint(f"x_next = {np.round(out, 3).tolist()} from x = {X.tolist()} (kappa = 0.15, x_bar = 0, sigma = 0.2, "
                    "dt = 0.01): one step must move x a little (by about sigma * sqrt(dt) = 0.02), neither leave it "
                    "as it is nor jump away")
 
 
 @check(exercise="ou_noise_step", points=3, visibility="hidden",
-       message="Over many steps from the same x, x' should have mean x + theta * (mu - x) * dt and variance "
+       message="Over many steps from the same x, x' should have mean x + kappa * (x_bar - x) * dt and variance "
                "sigma^2 * dt in every dimension: the noise term is sigma * sqrt(dt) * z with z ~ N(0, 1) "
                "(sigma * z or sigma * dt * z give the wrong variance; check the mean-reversion term too).")
 def test_one_step_mean_and_variance(submission):
-    theta, mu, sigma, dt = 2.0, 0.3, 0.4, 0.05
-    steps = _steps(submission, X, theta, mu, sigma, dt, seed=2)
-    mean, var = X + theta * (mu - X) * dt, sigma**2 * dt
+    kappa, x_bar, sigma, dt = 2.0, 0.3, 0.4, 0.05
+    steps = _steps(submission, X, kappa, x_bar, sigma, dt, seed=2)
+    mean, var = X + kappa * (x_bar - X) * dt, sigma**2 * dt
     got_mean, got_var = steps.mean(axis=0), steps.var(axis=0, ddof=1)
     if np.any(np.abs(got_var - var) > 5 * var * np.sqrt(2 / (N - 1))):
         raise Hint(f"the variance of one step is about {got_var.mean():.3g} per dimension; "
                    f"expected sigma^2 * dt = {var:.3g}")
     if np.any(np.abs(got_mean - mean) > 5 * np.sqrt(var / N)):
-        raise Hint("the mean of one step is off: expected x + theta * (mu - x) * dt in every dimension")
+        raise Hint("the mean of one step is off: expected x + kappa * (x_bar - x) * dt in every dimension")
 
 
 @check(exercise="ou_noise_step", points=1, visibility="hidden",
