@@ -8,7 +8,7 @@ from course.replay import Batch
 
 
 def linear_epsilon(step: int, eps_start: float, eps_end: float, decay_steps: int) -> float:
-    """The exploration rate at environment step ``step`` (1, 2, ...): annealed linearly.
+    """The exploration rate at environment step ``step`` (0, 1, 2, ...): annealed linearly.
 
     epsilon falls in a straight line from ``eps_start`` at step 0 to ``eps_end``
     at step ``decay_steps``, and stays at ``eps_end`` afterwards.
