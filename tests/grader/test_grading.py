@@ -178,9 +178,10 @@ def test_cli_json_and_gradebook(tmp_path, capsys):
     assert lines[0].startswith("submission,student,notebook,policy_evaluation") and len(lines) == 3
     assert lines[0].endswith("total,possible,status,message")
     rows = {r["submission"]: r for r in csv.DictReader(lines)}
-    assert rows[str(solved)]["total"] == rows[str(solved)]["possible"] == "32"
+    possible = f"{sum(c.spec.points for c in load_suite('nb01_mdp').checks if c.spec.tier == 'standard'):g}"
+    assert rows[str(solved)]["total"] == rows[str(solved)]["possible"] == possible
     # unreadable: 0 of the notebook's points (never 0 of 0), with the reason
-    assert (rows[str(broken)]["total"], rows[str(broken)]["possible"]) == ("0", "32")
+    assert (rows[str(broken)]["total"], rows[str(broken)]["possible"]) == ("0", possible)
     assert rows[str(broken)]["status"] == "unreadable" and "not valid notebook JSON" in rows[str(broken)]["message"]
 
 
