@@ -18,9 +18,10 @@ import numpy as np
 import torch
 
 from course.envs import spaces
-from course.onpolicy import A2CAgent, A2CConfig
+from course.onpolicy import A2CAgent, A2CConfig, train_a2c
 from course.rollout import EnvState, Rollout, RolloutBuffer, collect, make_vector_env
 from grader.checks import Hint
+from grader.suites.nb06_ddpg.batches import majority_learns
 
 CARTPOLE, PENDULUM = "CartPole-v1", "Pendulum-v1"
 TIME_LIMIT = {CARTPOLE: 23, PENDULUM: 15}  # short: truncations inside every rollout
@@ -130,16 +131,24 @@ def describe(actual: torch.Tensor, expected: torch.Tensor) -> str:
 
 # --------------------------------------------------------------------------- learning runs
 
-def cartpole_config(total_steps: int) -> A2CConfig:
-    """The learning checks' budget: the course's defaults (16 workers, 8 steps, GAE 0.95), stopping at 475.
+def require_cartpole_learning(advantages, loss) -> None:
+    """The learning checks: the course's A2C with these two functions (defaults: 16 workers, 8 steps,
+    GAE 0.95) must reach a mean evaluation return of 475 within 60k steps on a majority of seeds 0-2;
+    otherwise a :class:`Hint` with each seed's outcome.
 
-    Measured with the reference solutions, ``train_a2c("CartPole-v1", advantages=gae_advantages,
+    Budget measured with the reference solutions, ``train_a2c("CartPole-v1", advantages=gae_advantages,
     loss=a2c_loss, config=A2CConfig(total_steps=100_000, stop_at=475.0), seed=s)`` for s = 0..9
     (evaluations every 5000 steps, 5 episodes): the first evaluation at 475 came at 20k, 25k, 10k, 10k,
     15k, 85k, 65k, 35k, 30k and 20k steps (median 22.5k), 2-11 s of training each on a loaded 2-core
     machine. The checks use seeds 0-2 (10k-25k) and give them 60k steps.
     """
-    return A2CConfig(total_steps=total_steps, stop_at=475.0)
+    def train(seed):
+        return train_a2c(CARTPOLE, advantages=advantages, loss=loss,
+                         config=A2CConfig(total_steps=60_000, stop_at=475.0), seed=seed, show_progress=False)
+
+    wins, lines = majority_learns(train, seeds=(0, 1, 2))
+    if wins < 2:
+        raise Hint("; ".join(lines))
 
 
 # --------------------------------------------------------------------------- loss inputs

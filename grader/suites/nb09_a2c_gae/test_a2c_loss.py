@@ -9,11 +9,9 @@ import copy
 
 import torch
 
-from course.onpolicy import train_a2c
 from grader.checks import Hint, check
-from grader.suites.nb06_ddpg.batches import majority_learns
-from grader.suites.nb09_a2c_gae.rollouts import (CARTPOLE, PENDULUM, actor_critic, as_loss, cartpole_config,
-                                                 loss_case, loss_inputs)
+from grader.suites.nb09_a2c_gae.rollouts import (CARTPOLE, PENDULUM, actor_critic, as_loss, loss_case, loss_inputs,
+                                                 require_cartpole_learning)
 
 HAND = dict(log_probs=[-1.0, -2.0], values=[1.0, 3.0], entropy=[0.5, 0.7], advantages=[2.0, -1.0],
             returns=[2.0, 2.0])
@@ -113,10 +111,4 @@ def _compare(submission, reference, env_id, seed, value_coef, entropy_coef):
                "hyper-parameters, the reference GAE), your loss should make the greedy policy reach a mean "
                "evaluation return of 475 (5 episodes) within 60,000 environment steps for a majority of 3 seeds.")
 def test_a2c_learns_cartpole(submission, reference):
-    def train(seed):
-        return train_a2c(CARTPOLE, advantages=reference.gae_advantages, loss=submission.a2c_loss,
-                         config=cartpole_config(60_000), seed=seed, show_progress=False)
-
-    wins, lines = majority_learns(train, seeds=(0, 1, 2))
-    if wins < 2:
-        raise Hint("; ".join(lines))
+    require_cartpole_learning(reference.gae_advantages, submission.a2c_loss)

@@ -8,12 +8,10 @@ across an episode boundary each have their own check, each changing one flag on 
 
 import torch
 
-from course.onpolicy import train_a2c
 from grader.checks import Hint, check
-from grader.suites.nb06_ddpg.batches import majority_learns
-from grader.suites.nb09_a2c_gae.rollouts import (CARTPOLE, PENDULUM, as_grid, as_pair, assert_close,
-                                                 cartpole_config, describe, episode_ends, hand_rollout,
-                                                 real_rollout, with_terminations)
+from grader.suites.nb09_a2c_gae.rollouts import (CARTPOLE, PENDULUM, as_grid, as_pair, assert_close, describe,
+                                                 episode_ends, hand_rollout, real_rollout,
+                                                 require_cartpole_learning, with_terminations)
 
 
 def _run(fn, case, gamma=0.99, lam=0.95):
@@ -120,10 +118,4 @@ def test_no_gradient(submission, reference):
                "mean evaluation return of 475 (5 episodes) within 60,000 environment steps for a majority of 3 "
                "seeds.")
 def test_a2c_learns_cartpole(submission, reference):
-    def train(seed):
-        return train_a2c(CARTPOLE, advantages=submission.gae_advantages, loss=reference.a2c_loss,
-                         config=cartpole_config(60_000), seed=seed, show_progress=False)
-
-    wins, lines = majority_learns(train, seeds=(0, 1, 2))
-    if wins < 2:
-        raise Hint("; ".join(lines))
+    require_cartpole_learning(submission.gae_advantages, reference.a2c_loss)
