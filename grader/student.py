@@ -225,8 +225,8 @@ def _snapshot(dec) -> dict:
             snap[r] = o.copy()
         elif isinstance(o, torch.Tensor):
             snap[r] = (o.detach().clone(), o.requires_grad, o.grad)
-        elif isinstance(o, torch.nn.Module):
-            snap[r] = o.training
+        elif isinstance(o, torch.nn.Module):  # its mode, and the parameter slots that hold None (Linear(bias=False))
+            snap[r] = (o.training, frozenset(k for k, p in o._parameters.items() if p is None))
         elif not isinstance(o, (np.random.Generator, torch.Generator)):
             snap[r] = dict(vars(o))
     return snap
@@ -270,10 +270,12 @@ def _states(dec, enc, snap, calls, np, torch) -> dict:
         elif isinstance(o, torch.Generator):
             st["v"] = enc.tensor_data(o.get_state())
         elif isinstance(o, torch.nn.Module):
-            replaced = {k: {"new": enc.value(p)} for k, p in o._parameters.items() if id(p) not in known}
-            if replaced:  # a parameter that is not the one the judge sent
+            training, empty = snap[r]
+            replaced = {k: {"new": enc.value(p)} for k, p in o._parameters.items()
+                        if (k not in empty if p is None else id(p) not in known)}
+            if replaced:  # a parameter that is not the one the judge sent (or a slot emptied)
                 st["params"] = replaced
-            if o.training != snap[r]:
+            if o.training != training:
                 st["training"] = o.training
             if type(o).__module__ == "grader.testnets":  # probes such as Recording keep lists of outputs
                 lists = {k: enc.value(v) for k, v in vars(o).items()

@@ -221,3 +221,18 @@ def test_hooks_on_judge_modules_see_the_students_calls(remote):
     obs = torch.randn(5, 3)
     fn(actor, critic, obs)
     assert len(seen) == 1 and torch.allclose(seen[0], actor(obs).detach())
+
+
+def test_a_module_with_an_empty_parameter_slot_is_not_reported_as_changed():
+    """``Linear(bias=False)`` holds None in its ``bias`` slot: reading it is no change in place."""
+    student = StudentProcess("f", "def f(net, x):\n    return net(x)\n", ["import torch"], memory_mb=3072, cpu_s=30)
+    assert student.start()["event"] == "loaded"
+    student.begin_check(30)
+    try:
+        functions = Functions(student, lambda: 300)
+        net, x = torch.nn.Linear(2, 1, bias=False), torch.ones(3, 2)
+        out = functions.f(net, x)
+        assert torch.allclose(out, net(x)) and net.bias is None
+        assert functions.forbidden_changes() == []
+    finally:
+        student.stop()
