@@ -161,7 +161,14 @@ def _survivors() -> list[str]:
     return found
 
 
-CASES = [(key, attack) for key in TARGETS for attack in ATTACKS]
+# Every attack on one NumPy notebook and one torch notebook; on the others, the two attacks whose outcome
+# depends on the notebook's own suite (its reference answers to steal, its comparisons to patch). The sandbox is
+# one for all notebooks, and each grading of a hostile exercise restarts the student process once per check, so
+# the full matrix would cost minutes of CI for no new evidence.
+EVERY_ATTACK = ("nb01_mdp", "nb07_td3")
+PER_SUITE_ATTACKS = ("read_the_reference", "patch_comparisons")
+CASES = [(key, attack) for key in TARGETS for attack in ATTACKS
+         if key in EVERY_ATTACK or attack in PER_SUITE_ATTACKS]
 
 
 @pytest.fixture(scope="module")

@@ -3,7 +3,7 @@
 Checks are budgeted in environment steps and in CPU time of the student's own code, not in wall
 time; the wall-clock backstop (``BACKSTOP_FACTOR`` x the budget) is far beyond what load brings.
 These tests grade with one CPU-burning process per core running beside the grader: the solved
-notebook 07 and the correct alternatives of every exercise with a learning check get full marks,
+notebook 07 and the correct alternatives of two exercises with a learning check get full marks,
 and an infinite loop still costs only its exercise, ended by its CPU budget (not the backstop).
 """
 
@@ -31,7 +31,11 @@ def _learning_exercises() -> set[tuple[str, str]]:
     return out
 
 
-LEARNING_ALTERNATIVES = [c for c in CORRECT if (c[0], c[1]) in _learning_exercises()]
+# The mechanism is one for every suite (CPU time of the student's code, training budgeted in steps), so two
+# learning exercises prove it: DQN's (a replay loop) and TD3's (the most expensive check per step). Grading every
+# notebook's learning alternatives beside the burners would halve the whole suite's speed for minutes.
+UNDER_LOAD = {"dqn_target", "td3_target"}
+LEARNING_ALTERNATIVES = [c for c in CORRECT if (c[0], c[1]) in _learning_exercises() and c[1] in UNDER_LOAD]
 
 
 @pytest.fixture(scope="module")
