@@ -24,7 +24,7 @@ Carlo and finite differences in tests/course/test_lqr.py), with F_theta = F + D 
 
 ``sigma`` enters V and Q only through a constant, and grad J only through Sigma_theta: as sigma -> 0
 the stochastic policy gradient tends to the deterministic one (Silver et al. 2014, Theorem 2).
-The torch side: :func:`linear_actor` (an ``nn.Linear`` whose weight is theta) and
+The torch side: :func:`linear_actor` (a one-layer network whose weight is theta) and
 :class:`QuadraticCritic` (Q as above, with H and the constant as parameters), so that the
 notebook's gradient exercises work on these as on any actor and critic.
 """
@@ -185,13 +185,21 @@ def sigma_points(moment: np.ndarray) -> np.ndarray:
 
 # --------------------------------------------------------------------------- torch: actor and critic
 
-def linear_actor(theta: np.ndarray, dtype: torch.dtype = torch.float64) -> nn.Linear:
-    """mu_theta(s) = theta s as an ``nn.Linear`` without bias: its ``weight`` (m, n) is theta."""
-    theta = np.asarray(theta, dtype=float)
-    actor = nn.Linear(theta.shape[1], theta.shape[0], bias=False).to(dtype)
-    with torch.no_grad():
-        actor.weight.copy_(torch.as_tensor(theta, dtype=dtype))
-    return actor
+class LinearActor(nn.Module):
+    """mu_theta(s) = theta s: ``(B, n) -> (B, m)``; its one parameter ``weight`` (m, n) is theta, as in an
+    ``nn.Linear`` without bias (which the grader's wire cannot send: its ``bias`` slot holds None)."""
+
+    def __init__(self, theta: np.ndarray, dtype: torch.dtype = torch.float64):
+        super().__init__()
+        self.weight = nn.Parameter(torch.as_tensor(np.asarray(theta, dtype=float), dtype=dtype))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return obs @ self.weight.T  # (B, n) @ (n, m) -> (B, m)
+
+
+def linear_actor(theta: np.ndarray, dtype: torch.dtype = torch.float64) -> LinearActor:
+    """mu_theta(s) = theta s, theta (m, n), as a network."""
+    return LinearActor(theta, dtype)
 
 
 class QuadraticCritic(nn.Module):

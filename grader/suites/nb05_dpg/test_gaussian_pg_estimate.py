@@ -34,7 +34,7 @@ def test_uses_the_generator(submission):
                                    "(it samples n_actions actions per state)")
 
 
-@check(exercise="gaussian_pg_estimate", points=4, visibility="public",
+@check(exercise="gaussian_pg_estimate", points=4, visibility="public", timeout=15,
        message="On a linear-quadratic problem (3 states, 2 actions, the exact quadratic critic), the mean of 20 "
                "of your estimates (sigma = 0.5, 2000 actions per state) must lie within 5 standard errors of "
                "the exact gradient. grad_theta log pi(a | s) = ((a - mu(s)) / sigma^2)^T grad_theta mu(s): "
@@ -66,7 +66,7 @@ def test_no_gradient_left_behind(submission):
         raise Hint("two seeds gave the same estimate: this check counts only once the estimate samples actions")
 
 
-@check(exercise="gaussian_pg_estimate", points=3, visibility="hidden",
+@check(exercise="gaussian_pg_estimate", points=3, visibility="hidden", timeout=15,
        message="On linear-quadratic problems you have not seen (1 to 3 action dimensions, sigma from 0.2 to 2, "
                "the critic of the Gaussian policy itself, with its constant), the mean of your estimates is more "
                "than 5 standard errors from the exact policy gradient. Check sigma^2, the sum of log pi over "
@@ -79,7 +79,7 @@ def test_mean_on_hidden_lqrs(submission):
         assert not verdict, f"n = {n}, m = {m}, sigma = {sigma}: {verdict}"
 
 
-@check(exercise="gaussian_pg_estimate", points=2, visibility="hidden",
+@check(exercise="gaussian_pg_estimate", points=2, visibility="hidden", timeout=10,
        message="On real Pendulum and HalfCheetah states with the course's Actor and Critic, the mean of your "
                "estimates differs from the reference estimator's by more than 5 standard errors (sigma = 0.3).")
 def test_networks_against_the_reference(submission, reference):
@@ -91,7 +91,7 @@ def test_networks_against_the_reference(submission, reference):
         assert not verdict, f"{env_id}: {verdict}"
 
 
-@check(exercise="gaussian_pg_estimate", points=1, visibility="hidden",
+@check(exercise="gaussian_pg_estimate", points=1, visibility="hidden", timeout=10,
        message="The estimate should average over n_actions sampled actions per state: its spread should fall like "
                "1 / sqrt(n_actions) (with 16 actions per state about 4 times narrower than with 1).")
 def test_uses_n_actions(submission):
