@@ -29,6 +29,7 @@ TARGETS = {
     "nb01_mdp": ("policy_evaluation", "greedy_policy", "import numpy as np\n"),
     "nb02_tabular_q_learning": ("q_learning_update", "epsilon_greedy", "import numpy as np\n"),
     "nb03_dqn": ("linear_epsilon", "dqn_loss", "import numpy as np\nimport torch\nimport torch.nn.functional as F\n"),
+    "nb05_dpg": ("gaussian_pg_estimate", "dpg_gradient", "import numpy as np\nimport torch\n"),
     "nb06_ddpg": ("soft_update", "ou_noise_step", "import numpy as np\nimport torch\n"),
     "nb07_td3": ("update_actor_now", "twin_critic_loss", "import numpy as np\nimport torch\nimport torch.nn.functional as F\n"),
     "nb09_a2c_gae": ("a2c_loss", "n_step_advantages", "import numpy as np\nimport torch\n"),
