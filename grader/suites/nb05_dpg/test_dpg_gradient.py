@@ -51,7 +51,7 @@ def test_no_gradient_left_behind(submission):
     out = submission.dpg_gradient(case.actor, case.critic, case.obs)
     no_gradient_left(case)
     (g,) = as_gradient(out, case.actor)
-    if isinstance(out[0], torch.Tensor) and out[0].requires_grad:
+    if any(isinstance(x, torch.Tensor) and x.requires_grad for x in (out if isinstance(out, (list, tuple)) else [out])):
         raise Hint("the returned gradient requires grad: return g.detach()")
     if not torch.allclose(g, torch.as_tensor(case.lqr.gradient(case.theta)), rtol=1e-6, atol=1e-8):
         raise Hint("your gradient is not the DPG here (see the other checks): this check counts only once it is")

@@ -59,7 +59,7 @@ def test_no_gradient_left_behind(submission):
     out = submission.gaussian_pg_estimate(case.actor, case.critic, case.obs, 0.5, 8, torch.Generator().manual_seed(0))
     no_gradient_left(case)
     as_gradient(out, case.actor)
-    if out[0].requires_grad:
+    if any(isinstance(x, torch.Tensor) and x.requires_grad for x in (out if isinstance(out, (list, tuple)) else [out])):
         raise Hint("the returned estimate requires grad: return g.detach()")
     again = submission.gaussian_pg_estimate(case.actor, case.critic, case.obs, 0.5, 8, torch.Generator().manual_seed(1))
     if torch.equal(flat(as_gradient(out, case.actor)), flat(as_gradient(again, case.actor))):
