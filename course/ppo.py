@@ -1,0 +1,162 @@
+"""PPO (Schulman et al. 2017, "Proximal Policy Optimization Algorithms"), the second agent of the
+rollout loop (notebook 10).
+
+PPO keeps everything of A2C (course/onpolicy.py): the loop :func:`course.onpolicy.run_on_policy`,
+the ``(T, N)`` rollouts, the networks, GAE (the course's own, :func:`course.gae.gae`). What changes
+is :meth:`PPOAgent.update`: instead of one gradient step per rollout it runs ``M`` epochs of
+minibatch steps over the same ``T * N`` steps (seed 003's PPO box, line 8), against the
+log-probabilities stored when the rollout was collected, with the clipped surrogate keeping the new
+policy near the one that collected the data.
+
+The holes a student fills (notebook 10), passed in as arguments; the answers live in solutions/:
+
+====================  ===============================================================  ==============
+argument              signature                                                        exercise
+====================  ===============================================================  ==============
+``ratio``             ``(new_log_probs (B,), old_log_probs (B,)) -> rho (B,)``           1
+``surrogate``         ``(rho (B,), advantages (B,), clip_eps float) -> loss ()``          2
+``diagnostics``       ``(new_log_probs (B,), old_log_probs (B,), clip_eps) ->``           3
+                      ``(approx_kl (), clip_fraction ())``
+====================  ===============================================================  ==============
+
+One minibatch step minimises (SB3's ``PPO.train``; seed 002's total loss with the sign corrected)::
+
+    L = surrogate(rho, A_norm, eps) + c_V mean((R - V_phi(s))^2) - c_H mean(H[pi_theta(.|s)])
+
+with ``A_norm`` the minibatch's advantages standardised (SB3, ``normalize_advantage=True``).
+``clip_eps=None`` in the config is "no clipping": the surrogate gets ``eps = inf``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import gymnasium as gym
+import torch
+
+from course.envs import spaces
+from course.gae import gae
+from course.loop import EvalSchedule, RunResult
+from course.onpolicy import A2CAgent, run_on_policy
+from course.rollout import Rollout
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO's hyper-parameters; defaults are RL-Zoo's tuned CartPole-v1 PPO (rl-baselines3-zoo,
+    hyperparams/ppo.yml, CartPole-v1), the rest SB3's PPO defaults."""
+
+    n_envs: int = 8  # N = K workers (RL-Zoo: 8)
+    n_steps: int = 32  # T, steps per worker per rollout (RL-Zoo: 32)
+    n_epochs: int = 20  # M, passes over each rollout (RL-Zoo: 20)
+    batch_size: int = 256  # minibatch size (RL-Zoo: 256, so one minibatch per epoch for 8 x 32)
+    total_steps: int = 100_000  # environment interactions (RL-Zoo: n_timesteps 1e5)
+    lr: float = 1e-3  # Adam (RL-Zoo: lin_1e-3)
+    anneal: bool = True  # lr and clip_eps fall linearly to 0 over total_steps (RL-Zoo's lin_ schedules)
+    gamma: float = 0.98  # RL-Zoo: 0.98
+    gae_lambda: float = 0.8  # RL-Zoo: 0.8
+    clip_eps: float | None = 0.2  # epsilon of the clip (RL-Zoo: lin_0.2; Schulman et al. 2017); None: no clip
+    value_coef: float = 0.5  # c_V (SB3 vf_coef)
+    entropy_coef: float = 0.0  # c_H (RL-Zoo: ent_coef 0.0)
+    max_grad_norm: float | None = 0.5  # clip the gradient's global norm (SB3)
+    normalize_advantages: bool = True  # standardise each minibatch's advantages (SB3)
+    target_kl: float | None = None  # stop a rollout's epochs once approx KL > 1.5 target_kl (SB3; None: never)
+    adam_eps: float = 1e-5  # SB3's on-policy policies
+    hidden: tuple[int, ...] = (64, 64)  # SB3's MlpPolicy
+    log_std_init: float = 0.0  # Gaussian policies: initial log std, in units of the half-width (SB3: 0)
+    stagger: int = 0  # > 1: desynchronise the workers first (course.rollout.stagger)
+    eval_every: int = 5_000  # environment steps between evaluations
+    eval_episodes: int = 5
+    stop_at: float | None = None  # stop once a mean evaluation return reaches this value
+
+
+class PPOAgent(A2CAgent):
+    """PPO-CLIP from the student's ``ratio``, ``surrogate`` and (optional) ``diagnostics``; an
+    :class:`~course.onpolicy.OnPolicyAgent`. Acting, the networks and evaluation are A2CAgent's."""
+
+    def __init__(self, observation_space: gym.spaces.Box, action_space: gym.Space, *, ratio: Callable,
+                 surrogate: Callable, diagnostics: Callable | None = None, advantages: Callable = gae,
+                 config: PPOConfig = PPOConfig(), seed: int = 0):
+        super().__init__(observation_space, action_space, advantages=advantages, loss=None, config=config,
+                         seed=seed)
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr, eps=config.adam_eps)
+        self.ratio_fn, self.surrogate_fn, self.diagnostics_fn = ratio, surrogate, diagnostics
+        if config.target_kl is not None and diagnostics is None:
+            raise ValueError("target_kl needs the diagnostics function (approx KL)")
+        self.shuffle = torch.Generator().manual_seed(seed + 1)  # minibatch order, apart from action sampling
+        self.done_steps = 0
+
+    def _schedule(self) -> tuple[float, float]:
+        """(lr, clip eps) for this rollout: linear decay to 0 when ``anneal``; eps = inf without clipping."""
+        c = self.config
+        frac = max(1.0 - self.done_steps / c.total_steps, 0.0) if c.anneal else 1.0
+        eps = math.inf if c.clip_eps is None else c.clip_eps * frac
+        return c.lr * frac, eps
+
+    def update(self, rollout: Rollout) -> dict[str, float]:
+        c = self.config
+        lr, eps = self._schedule()
+        for group in self.optimizer.param_groups:
+            group["lr"] = lr
+        self.done_steps += rollout.rewards.numel()
+        advantages, returns = self.advantages_fn(rollout.rewards, rollout.values, rollout.next_values,
+                                                 rollout.terminated, rollout.truncated, c.gamma, c.gae_lambda)
+        flat = rollout.flat()  # (B = T * N, ...)
+        advantages, returns = advantages.reshape(-1), returns.reshape(-1)  # (T, N) -> (B,)
+        old_log_probs = flat.log_probs  # (B,) log pi_theta_old(a | s), fixed for all M epochs
+        B = len(advantages)
+        stopped_at, sums = None, {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0}
+        steps = 0
+        for epoch in range(c.n_epochs):
+            order = torch.randperm(B, generator=self.shuffle)
+            for start in range(0, B, c.batch_size):
+                idx = order[start:start + c.batch_size]  # (b,)
+                dist = self.net.dist(flat.obs[idx])
+                new_log_probs = dist.log_prob(flat.actions[idx])  # (b,)
+                if c.target_kl is not None:  # SB3: look before each step, stop the epochs once too far
+                    kl = float(self.diagnostics_fn(new_log_probs.detach(), old_log_probs[idx], eps)[0])
+                    if kl > 1.5 * c.target_kl:
+                        stopped_at = epoch
+                        break
+                adv = advantages[idx]
+                if c.normalize_advantages and len(idx) > 1:
+                    adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+                policy_loss = self.surrogate_fn(self.ratio_fn(new_log_probs, old_log_probs[idx]), adv, eps)
+                value_loss = ((returns[idx] - self.net.value(flat.obs[idx])) ** 2).mean()
+                entropy = dist.entropy().mean()
+                loss = policy_loss + c.value_coef * value_loss - c.entropy_coef * entropy
+                self.optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                if c.max_grad_norm is not None:
+                    torch.nn.utils.clip_grad_norm_(self.net.parameters(), c.max_grad_norm)
+                self.optimizer.step()
+                steps += 1
+                for key, value in (("policy_loss", policy_loss), ("value_loss", value_loss), ("entropy", entropy)):
+                    sums[key] += value.item()
+            if stopped_at is not None:
+                break
+        logs = {key: value / max(steps, 1) for key, value in sums.items()}
+        logs["epochs"] = float(c.n_epochs if stopped_at is None else stopped_at)
+        logs["lr"], logs["clip_eps"] = lr, eps
+        if self.diagnostics_fn is not None:  # how far this update moved the policy, on the whole rollout
+            with torch.no_grad():
+                new_log_probs = self.net.dist(flat.obs).log_prob(flat.actions)
+                kl, clip_fraction = self.diagnostics_fn(new_log_probs, old_log_probs, eps)
+            logs["approx_kl"], logs["clip_fraction"] = float(kl), float(clip_fraction)
+        return logs
+
+
+def train_ppo(env_id: str, *, ratio: Callable, surrogate: Callable, diagnostics: Callable | None = None,
+              advantages: Callable = gae, config: PPOConfig = PPOConfig(), seed: int = 0, **run_kwargs) -> RunResult:
+    """PPO on ``env_id`` with the student's functions; ``run_kwargs`` go to
+    :func:`course.onpolicy.run_on_policy` (``callback``, ``show_progress``, ``desc``, ``env_kwargs``).
+    ``result.logs`` holds, per rollout, the mean losses, ``epochs`` run, ``lr``, ``clip_eps`` and (with
+    ``diagnostics``) ``approx_kl`` and ``clip_fraction`` of the updated policy against the old one."""
+    agent = PPOAgent(*spaces(env_id, **run_kwargs.get("env_kwargs", None) or {}), ratio=ratio,
+                     surrogate=surrogate, diagnostics=diagnostics, advantages=advantages, config=config, seed=seed)
+    schedule = EvalSchedule(config.eval_every, config.eval_episodes, config.stop_at)
+    return run_on_policy(env_id, agent, n_envs=config.n_envs, n_steps=config.n_steps,
+                         total_steps=config.total_steps, schedule=schedule, seed=seed,
+                         stagger_steps=config.stagger, **{"desc": "PPO", **run_kwargs})
