@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import gymnasium as gym
 import numpy as np
 import torch
-from stable_baselines3 import A2C, DQN, TD3
+from stable_baselines3 import A2C, DQN, PPO, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
@@ -95,6 +95,22 @@ ZOO_A2C_CARTPOLE = {
     "ent_coef": 0.0,
 }
 
+
+# rl-baselines3-zoo, hyperparams/ppo.yml, entry `CartPole-v1` (lin_1e-3 and lin_0.2: linear decay to 0);
+# everything else is SB3's PPO default (vf_coef 0.5, max_grad_norm 0.5, normalize_advantage True).
+ZOO_PPO_CARTPOLE = {
+    "n_timesteps": 100_000,  # 1e5
+    "policy": "MlpPolicy",
+    "n_envs": 8,
+    "n_steps": 32,
+    "batch_size": 256,
+    "gae_lambda": 0.8,
+    "gamma": 0.98,
+    "n_epochs": 20,
+    "ent_coef": 0.0,
+    "learning_rate": 1e-3,  # linear schedule in sb3_ppo_cartpole
+    "clip_range": 0.2,  # linear schedule in sb3_ppo_cartpole
+}
 
 @dataclass
 class RunResult:
@@ -231,7 +247,21 @@ def sb3_a2c_cartpole(seed: int, total_steps: int = 500_000, eval_every: int = 1_
     return _run(model, "CartPole-v1", seed, total_steps, eval_every, eval_episodes, threshold)
 
 
-RUNS = {"dqn": sb3_dqn_cartpole, "td3": sb3_td3_pendulum, "a2c": sb3_a2c_cartpole}
+def sb3_ppo_cartpole(seed: int, total_steps: int = 100_000, eval_every: int = 1_000,
+                     eval_episodes: int = 10, threshold: float = 475.0,
+                     threads: int | None = None) -> RunResult:
+    if threads is not None:
+        torch.set_num_threads(threads)
+    env = make_vec_env("CartPole-v1", n_envs=ZOO_PPO_CARTPOLE["n_envs"], seed=seed)
+    kwargs = {k: v for k, v in _zoo_kwargs(ZOO_PPO_CARTPOLE).items() if k != "n_envs"}
+    lr, clip = kwargs.pop("learning_rate"), kwargs.pop("clip_range")
+    model = PPO(ZOO_PPO_CARTPOLE["policy"], env, seed=seed, verbose=0, device="cpu",
+                learning_rate=lambda remaining: remaining * lr, clip_range=lambda remaining: remaining * clip,
+                **kwargs)
+    return _run(model, "CartPole-v1", seed, total_steps, eval_every, eval_episodes, threshold)
+
+RUNS = {"dqn": sb3_dqn_cartpole, "td3": sb3_td3_pendulum, "a2c": sb3_a2c_cartpole,
+        "ppo": sb3_ppo_cartpole}
 
 
 def main() -> None:

@@ -3,6 +3,7 @@
     .venv/bin/python benchmarks/vs_sb3.py dqn --seeds 0 1 2     # CartPole-v1, SB3: zoo settings, 50k steps
     .venv/bin/python benchmarks/vs_sb3.py td3 --seeds 0 1 2     # Pendulum-v1, SB3: zoo settings, 20k steps
     .venv/bin/python benchmarks/vs_sb3.py a2c --seeds 0 1 2     # CartPole-v1, SB3: zoo settings (8 envs), 500k steps
+    .venv/bin/python benchmarks/vs_sb3.py ppo --seeds 0 1 2     # CartPole-v1, both: zoo settings (8 envs), 100k steps
 
 Needs the `bench` extra (``.venv/bin/pip install -e ".[test,bench]"``). A script,
 not a test: it prints wall times and their ratio, which depend on the machine.
@@ -26,6 +27,10 @@ The course's A2C keeps its own budget (100k steps, 16 workers x 8 steps); SB3's 
 (``--sb3-steps`` shortens it). Target (issue 10): the course A2C reaches 475 in <= 1/3 of SB3's training
 time, with an equal or better final return.
 
+The course's PPO (``PPOConfig()``, RL-Zoo's CartPole settings) and SB3's PPO with the same settings, both
+100k steps. Target (issue 13): the course PPO reaches 475 in <= 1/3 of SB3's training time, with an equal or
+better final return.
+
 Targets (issue 3 and 4): the course DQN reaches 475 in <= 1/3 of SB3's training
 time; the course TD3 reaches -200 in <= 1/5 of SB3's, with an equal or better
 final return.
@@ -46,14 +51,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # sb3_runs, next to th
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository: course/, solutions/
 
 from sb3_runs import (FINAL_EPISODES, FINAL_SEED_OFFSET, ZOO_TD3_PENDULUM, RunResult,  # noqa: E402
-                      sb3_a2c_cartpole, sb3_dqn_cartpole, sb3_td3_pendulum)
+                      sb3_a2c_cartpole, sb3_dqn_cartpole, sb3_ppo_cartpole, sb3_td3_pendulum)
 
 from course.dqn import DQNConfig, train_dqn  # noqa: E402
 from course.loop import LoopConfig, evaluate  # noqa: E402
 from course.loop import RunResult as CourseRun  # noqa: E402
 from course.offpolicy import TD3Config, train_td3  # noqa: E402
 from course.onpolicy import A2CConfig, train_a2c  # noqa: E402
-from solutions import nb03_dqn, nb06_ddpg, nb07_td3, nb09_a2c_gae  # noqa: E402
+from course.ppo import PPOConfig, train_ppo  # noqa: E402
+from solutions import nb03_dqn, nb06_ddpg, nb07_td3, nb09_a2c_gae, nb10_ppo  # noqa: E402
 
 EVAL = dict(eval_every=1_000, eval_episodes=10)
 
@@ -77,6 +83,13 @@ def course_td3(seed: int, overrides: dict, threshold: float = -200.0) -> RunResu
 def course_a2c(seed: int, overrides: dict, threshold: float = 475.0) -> RunResult:
     config = replace(A2CConfig(), **EVAL, **overrides)
     r = train_a2c("CartPole-v1", advantages=nb09_a2c_gae.gae_advantages, loss=nb09_a2c_gae.a2c_loss,
+                  config=config, seed=seed, show_progress=False)
+    return _as_result("CartPole-v1", seed, r, threshold)
+
+
+def course_ppo(seed: int, overrides: dict, threshold: float = 475.0) -> RunResult:
+    config = replace(PPOConfig(), **EVAL, **overrides)
+    r = train_ppo("CartPole-v1", ratio=nb10_ppo.probability_ratio, surrogate=nb10_ppo.clipped_surrogate_loss,
                   config=config, seed=seed, show_progress=False)
     return _as_result("CartPole-v1", seed, r, threshold)
 
@@ -109,7 +122,7 @@ def _median_seconds(results: list[RunResult]) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("algo", choices=["dqn", "td3", "a2c"])
+    parser.add_argument("algo", choices=["dqn", "td3", "a2c", "ppo"])
     parser.add_argument("--sb3-steps", type=int, default=None, help="a2c only: SB3's budget (default: the zoo's)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--threads", type=int, default=1, help="torch.set_num_threads for both")
@@ -120,7 +133,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     overrides = dict(map(_override, args.config))
     ours, theirs = {"dqn": (course_dqn, sb3_dqn_cartpole), "td3": (course_td3, sb3_td3_pendulum),
-                    "a2c": (course_a2c, sb3_a2c_cartpole)}[args.algo]
+                    "a2c": (course_a2c, sb3_a2c_cartpole), "ppo": (course_ppo, sb3_ppo_cartpole)}[args.algo]
     sb3_kwargs = {"total_steps": args.sb3_steps} if args.algo == "a2c" and args.sb3_steps else {}
     sides = (("course", lambda seed: ours(seed, overrides)),
              ("sb3", lambda seed: theirs(seed, threads=args.threads, **sb3_kwargs)))

@@ -32,6 +32,7 @@ TARGETS = {
     "nb06_ddpg": ("soft_update", "ou_noise_step", "import numpy as np\nimport torch\n"),
     "nb07_td3": ("update_actor_now", "twin_critic_loss", "import numpy as np\nimport torch\nimport torch.nn.functional as F\n"),
     "nb09_a2c_gae": ("a2c_loss", "n_step_advantages", "import numpy as np\nimport torch\n"),
+    "nb10_ppo": ("clipped_surrogate_loss", "probability_ratio", "import math\n\nimport numpy as np\nimport torch\n"),
 }
 
 MARKER = "987.65"  # the sleep of a forked child: found in /proc if one survived

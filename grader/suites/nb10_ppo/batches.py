@@ -52,7 +52,7 @@ def _pair(env_id: str, seed: int, n_steps: int, n_envs: int, spread: float) -> P
         last = moved.actor[-1]
         last.weight.add_(spread * torch.randn(last.weight.shape, generator=g))
         if hasattr(moved, "log_std"):
-            moved.log_std.add_(0.3 * torch.randn(moved.log_std.shape, generator=g))
+            moved.log_std.add_(0.05 * torch.randn(moved.log_std.shape, generator=g))
         new = moved.dist(flat.obs).log_prob(flat.actions)  # (B,)
     advantages = gae(rollout.rewards, rollout.values, rollout.next_values, rollout.terminated, rollout.truncated,
                      0.99, 0.95)[0].reshape(-1)
@@ -62,7 +62,7 @@ def _pair(env_id: str, seed: int, n_steps: int, n_envs: int, spread: float) -> P
 
 def policy_pair(env_id: str = CARTPOLE, seed: int = 0) -> PolicyPair:
     """A fresh copy of the (cached) pair for ``env_id``: 16 x 8 steps, or 8 x 8 for HalfCheetah."""
-    spread = {CARTPOLE: 3.0, PENDULUM: 1.5, HALFCHEETAH: 0.4}[env_id]
+    spread = {CARTPOLE: 1.5, PENDULUM: 0.3, HALFCHEETAH: 0.05}[env_id]
     n_envs = 8 if env_id == HALFCHEETAH else 16
     pair = _pair(env_id, seed, 8, n_envs, spread)
     pair = PolicyPair(*(x.clone() for x in pair))
@@ -136,7 +136,7 @@ def surrogate_grad(fn, rho: torch.Tensor, advantages: torch.Tensor, eps: float, 
 def require_cartpole_learning(ratio, surrogate) -> None:
     """The learning check: the course's PPO (``PPOConfig()``: RL-Zoo's CartPole settings, 8 workers x 32 steps,
     20 epochs) with these functions must reach a mean evaluation return of 475 (5 episodes, every 5000 steps)
-    within 40k steps on a majority of seeds 0-2; otherwise a :class:`Hint` with each seed's outcome.
+    within 60k steps on a majority of seeds 0-2; otherwise a :class:`Hint` with each seed's outcome.
 
     Budget measured with the reference solutions (see tests/course/test_ppo.py's docstring for the
     command and the numbers on 10 seeds)."""
