@@ -1,14 +1,14 @@
 """course/ppo.py: PPO's agent of the rollout loop -- its epochs and minibatches, what it hands the student's
 functions, its schedules and early stop, and (with the reference solutions) that it learns CartPole.
 
-The learning check's budget (grader/suites/nb10_ppo/batches.py) was measured with
-``build``-free code equivalent to::
+The learning check's budget (grader/suites/nb10_ppo/batches.py, 60k steps) was measured with::
 
     train_ppo("CartPole-v1", ratio=probability_ratio, surrogate=clipped_surrogate_loss,
               diagnostics=ppo_diagnostics, config=PPOConfig(total_steps=60_000, stop_at=475.0), seed=s)
 
 for s = 0..9, one at a time, nice'd, on a loaded 2-core machine: the first evaluation at 475 came at the
-steps listed in ``MEASURED_SOLVE_STEPS`` below (CPU time 2-17 s per run).
+steps listed in ``MEASURED_SOLVE_STEPS`` below (median 20k, at most 40k; CPU time 2-17 s per run, load
+average about 9). The check uses seeds 0-2 (20k, 40k, 15k) and gives them 60k.
 """
 
 import math
@@ -120,7 +120,7 @@ def test_gaussian_policy_updates_on_pendulum():
 
 
 # the first evaluation step at 475 per seed 0..9 (see the module docstring); None: not within 60k
-MEASURED_SOLVE_STEPS = None
+MEASURED_SOLVE_STEPS = (20224, 40192, 15104, 20224, 25088, 5120, 10240, 15104, 30208, 30208)
 
 
 def test_learns_cartpole_quickly():
