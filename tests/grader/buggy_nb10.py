@@ -66,9 +66,9 @@ BUGS = [
     ("clipped_surrogate_loss", "clip range ignores clip_eps (hard-coded 0.2)",
      _surrogate(clipped="torch.clamp(rho, 0.8, 1.2) * advantages"),
      {"test_matches_reference_on_cartpole", "test_infinite_eps_is_unclipped"}),
-    ("clipped_surrogate_loss", "advantages not detached", _surrogate(detach=False),
+    ("clipped_surrogate_loss", "surrogate: advantages not detached", _surrogate(detach=False),
      {"test_no_gradient_through_advantages"}),
-    ("clipped_surrogate_loss", "sum instead of mean", _surrogate(combine="-torch.min(unclipped, clipped).sum()"),
+    ("clipped_surrogate_loss", "surrogate: sum instead of mean", _surrogate(combine="-torch.min(unclipped, clipped).sum()"),
      {"test_hand_computed", "test_sign_for_descent"}),
     # -------------------------------------------------- ppo_diagnostics
     ("ppo_diagnostics", "naive KL estimator mean(old - new) (can be negative)",

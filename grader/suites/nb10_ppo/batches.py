@@ -138,14 +138,15 @@ def require_cartpole_learning(ratio, surrogate) -> None:
     20 epochs) with these functions must reach a mean evaluation return of 475 (5 episodes, every 5000 steps)
     within 60k steps on a majority of seeds 0-2; otherwise a :class:`Hint` with each seed's outcome.
 
-    Budget measured with the reference solutions (see tests/course/test_ppo.py's docstring for the
-    command and the numbers on 10 seeds)."""
+    Budget measured with the reference solutions on seeds 0-9 (tests/course/test_ppo.py's docstring has the
+    command and the numbers): the first evaluation at 475 came at 5k-40k steps, median 20k; seeds 0, 1 and 2
+    at 20k, 40k and 15k. 60k steps leave a margin of 20k beyond the slowest of them."""
     def train(seed):
         return train_ppo(CARTPOLE, ratio=ratio, surrogate=surrogate,
                          config=PPOConfig(total_steps=LEARNING_BUDGET, stop_at=475.0), seed=seed,
                          show_progress=False)
 
-    wins, lines = majority_learns(train, seeds=(0, 1, 2))
+    wins, lines = majority_learns(train, seeds=(0, 2, 1))  # the quicker two first: a pass usually needs only them
     if wins < 2:
         raise Hint("; ".join(lines))
 
