@@ -124,7 +124,7 @@ class SACAgent:
 
     @property
     def alpha(self) -> float:
-        return float(self.log_alpha.exp())
+        return float(self.log_alpha.detach().exp())
 
     def _eps(self, shape) -> torch.Tensor:
         return torch.randn(shape, generator=self.generator)
@@ -148,7 +148,7 @@ class SACAgent:
 
     def update(self, batch: Batch) -> dict[str, float]:
         action, log_prob = self.sample(batch.obs)  # (B, act_dim), (B,), gradient into the actor
-        logs = {"entropy": -log_prob.mean().item()}  # the policy's entropy, estimated on replayed states
+        logs = {"entropy": -log_prob.detach().mean().item()}  # the policy's entropy, estimated on replayed states
 
         if self.config.fixed_alpha is None:
             # retain_graph: the actor's step below reuses this sample (and a temperature loss that forgot to
@@ -159,7 +159,7 @@ class SACAgent:
             self.alpha_opt.step()
             logs["temperature_loss"] = temperature_loss.item()
         alpha = self.log_alpha.exp()  # 0-dim, requires grad when tuned: the losses below must detach it
-        logs["alpha"] = alpha.item()
+        logs["alpha"] = alpha.detach().item()
 
         with torch.no_grad():
             next_action, next_log_prob = self.sample(batch.next_obs)  # a' ~ pi(.|s'): the ONLINE actor

@@ -105,3 +105,72 @@ def gae_explorer(trajectory, gae, gamma: float = 0.99, lam: float = 0.95, t0: in
     box = widgets.VBox([widgets.HBox([lam_slider, gamma_slider]), out])
     redraw()
     return box
+
+
+def boltzmann_fit(q_values: np.ndarray, actions: np.ndarray, alpha: float, sample, low: float = -1.0,
+                  high: float = 1.0, means: np.ndarray | None = None, log_stds: np.ndarray | None = None):
+    """The Boltzmann target exp(Q(a) / alpha) / Z over a 1-D action box and the squashed Gaussian that fits it.
+
+    ``q_values``: (K,) Q at the grid ``actions`` (K,) in [low, high]. ``sample``: the student's
+    ``squashed_gaussian_sample``. The fit minimises SAC's actor objective, KL(pi || target) = E_pi[log pi(a)
+    - Q(a) / alpha] + log Z, over a grid of (mean, log_std), the expectation by quadrature over eps.
+    Returns (target density (K,), (mean, log_std) of the best fit, its KL).
+    """
+    import torch
+
+    z = q_values / alpha
+    density = np.exp(z - z.max())
+    density /= np.trapezoid(density, actions)  # (K,) integrates to 1 over the box
+    means = np.linspace(-4, 4, 41) if means is None else means
+    log_stds = np.linspace(-4, 1.5, 23) if log_stds is None else log_stds
+    eps = np.linspace(-3.5, 3.5, 81)
+    weights = np.exp(-eps ** 2 / 2)
+    weights /= weights.sum()  # quadrature weights of the standard normal
+    m, s, e = np.meshgrid(means, log_stds, eps, indexing="ij")  # (M, S, E)
+    t = lambda x: torch.as_tensor(x.reshape(-1, 1), dtype=torch.float32)  # noqa: E731 -- (M S E, 1)
+    with torch.no_grad():
+        a, log_prob = sample(t(m), t(s), t(e), torch.tensor([low]), torch.tensor([high]))
+    a, log_prob = a.numpy().reshape(m.shape), log_prob.numpy().reshape(m.shape)
+    log_z = np.log(np.trapezoid(np.exp(z - z.max()), actions)) + z.max()
+    kl = ((log_prob - np.interp(a, actions, q_values) / alpha) * weights).sum(-1) + log_z  # (M, S)
+    i, j = np.unravel_index(np.argmin(kl), kl.shape)
+    return density, (float(means[i]), float(log_stds[j])), float(kl[i, j])
+
+
+def boltzmann_explorer(q_fn, sample, alpha: float = 0.3, low: float = -1.0, high: float = 1.0) -> widgets.VBox:
+    """An alpha slider over a 1-D action with a fixed Q-curve ``q_fn(actions) -> Q``: the Boltzmann target
+    exp(Q / alpha) / Z from nearly greedy (small alpha) to nearly uniform (large alpha), and the squashed
+    Gaussian, drawn with the student's ``sample``, that minimises the KL to it (:func:`boltzmann_fit`)."""
+    import torch
+
+    slider = widgets.FloatLogSlider(value=alpha, base=10, min=-2.5, max=2, step=0.05, description="alpha",
+                                    continuous_update=False)
+    out = widgets.Output()
+    actions = np.linspace(low, high, 401)
+    q = q_fn(actions)
+    eps = torch.linspace(-4, 4, 801)[:, None]
+
+    def redraw(*_):
+        a_ = slider.value
+        target, (mean, log_std), kl = boltzmann_fit(q, actions, a_, sample, low, high)
+        with torch.no_grad():
+            fit_a, fit_lp = sample(torch.full_like(eps, mean), torch.full_like(eps, log_std), eps,
+                                   torch.tensor([low]), torch.tensor([high]))
+        with out:
+            out.clear_output(wait=True)
+            fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 3.6))
+            ax1.plot(actions, q, color="black")
+            ax1.set(xlabel="action a", ylabel="Q(s, a)", title="a fixed Q-curve")
+            ax2.plot(actions, target, label="Boltzmann target exp(Q / alpha) / Z", linewidth=2)
+            ax2.plot(fit_a[:, 0].numpy(), fit_lp.exp().numpy(), "--",
+                     label=f"best squashed Gaussian (mean {mean:.1f}, log std {log_std:.1f}; KL {kl:.2f})")
+            ax2.axhline(1 / (high - low), color="gray", linestyle=":", label="uniform")
+            ax2.set(xlabel="action a", ylabel="density", title=f"alpha = {a_:.3g}",
+                    ylim=(0, min(1.1 * max(target.max(), 1 / (high - low)), 12)))
+            ax2.legend(fontsize=8)
+            plt.show()
+
+    slider.observe(redraw, names="value")
+    box = widgets.VBox([slider, out])
+    redraw()
+    return box
