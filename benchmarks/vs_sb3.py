@@ -3,6 +3,7 @@
     .venv/bin/python benchmarks/vs_sb3.py dqn --seeds 0 1 2     # CartPole-v1, SB3: zoo settings, 50k steps
     .venv/bin/python benchmarks/vs_sb3.py td3 --seeds 0 1 2     # Pendulum-v1, SB3: zoo settings, 20k steps
     .venv/bin/python benchmarks/vs_sb3.py a2c --seeds 0 1 2     # CartPole-v1, SB3: zoo settings (8 envs), 500k steps
+    .venv/bin/python benchmarks/vs_sb3.py sac --seeds 0 1 2     # Pendulum-v1, SB3: zoo settings, 20k steps
 
 Needs the `bench` extra (``.venv/bin/pip install -e ".[test,bench]"``). A script,
 not a test: it prints wall times and their ratio, which depend on the machine.
@@ -25,6 +26,9 @@ the time to 475 only.
 The course's A2C keeps its own budget (100k steps, 16 workers x 8 steps); SB3's A2C runs the zoo's 500k
 (``--sb3-steps`` shortens it). Target (issue 10): the course A2C reaches 475 in <= 1/3 of SB3's training
 time, with an equal or better final return.
+
+The course's SAC trains for SB3's budget (20k steps), like TD3. Target (issue 12): the course SAC reaches -200
+in <= 1/5 of SB3's training time, with an equal or better final return.
 
 Targets (issue 3 and 4): the course DQN reaches 475 in <= 1/3 of SB3's training
 time; the course TD3 reaches -200 in <= 1/5 of SB3's, with an equal or better
@@ -53,7 +57,8 @@ from course.loop import LoopConfig, evaluate  # noqa: E402
 from course.loop import RunResult as CourseRun  # noqa: E402
 from course.offpolicy import TD3Config, train_td3  # noqa: E402
 from course.onpolicy import A2CConfig, train_a2c  # noqa: E402
-from solutions import nb03_dqn, nb06_ddpg, nb07_td3, nb09_a2c_gae  # noqa: E402
+from course.sac import SACConfig, train_sac  # noqa: E402
+from solutions import nb03_dqn, nb06_ddpg, nb07_td3, nb08_sac, nb09_a2c_gae  # noqa: E402
 
 EVAL = dict(eval_every=1_000, eval_episodes=10)
 
@@ -79,6 +84,33 @@ def course_a2c(seed: int, overrides: dict, threshold: float = 475.0) -> RunResul
     r = train_a2c("CartPole-v1", advantages=nb09_a2c_gae.gae_advantages, loss=nb09_a2c_gae.a2c_loss,
                   config=config, seed=seed, show_progress=False)
     return _as_result("CartPole-v1", seed, r, threshold)
+
+
+# rl-baselines3-zoo, hyperparams/sac.yml, entry `Pendulum-v1`: 20k steps, learning rate 1e-3; everything else
+# is SB3's SAC default (256 x 256, batch 256, buffer 1e6, 100 random steps, tau 0.005, ent_coef "auto").
+ZOO_SAC_PENDULUM = {"n_timesteps": 20_000, "policy": "MlpPolicy", "learning_rate": 1e-3}
+
+
+def course_sac(seed: int, overrides: dict, threshold: float = -200.0) -> RunResult:
+    loop = replace(LoopConfig(), total_steps=ZOO_SAC_PENDULUM["n_timesteps"], **EVAL)
+    r = train_sac("Pendulum-v1", sample=nb08_sac.squashed_gaussian_sample, target=nb08_sac.soft_target,
+                  actor_loss=nb08_sac.sac_actor_loss, temperature_loss=nb08_sac.temperature_loss,
+                  soft_update=nb06_ddpg.soft_update, config=replace(SACConfig(), **overrides), loop=loop,
+                  seed=seed, show_progress=False)
+    return _as_result("Pendulum-v1", seed, r, threshold)
+
+
+def sb3_sac_pendulum(seed: int, total_steps: int = 20_000, eval_every: int = 1_000, eval_episodes: int = 10,
+                     threshold: float = -200.0, threads: int | None = None) -> RunResult:
+    from sb3_runs import _run, _zoo_kwargs
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.env_util import make_vec_env
+
+    if threads is not None:
+        torch.set_num_threads(threads)
+    env = make_vec_env("Pendulum-v1", n_envs=1, seed=seed)
+    model = SAC(ZOO_SAC_PENDULUM["policy"], env, seed=seed, verbose=0, device="cpu", **_zoo_kwargs(ZOO_SAC_PENDULUM))
+    return _run(model, "Pendulum-v1", seed, total_steps, eval_every, eval_episodes, threshold)
 
 
 def _as_result(env_id: str, seed: int, run: CourseRun, threshold: float) -> RunResult:
@@ -109,18 +141,18 @@ def _median_seconds(results: list[RunResult]) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("algo", choices=["dqn", "td3", "a2c"])
+    parser.add_argument("algo", choices=["dqn", "td3", "a2c", "sac"])
     parser.add_argument("--sb3-steps", type=int, default=None, help="a2c only: SB3's budget (default: the zoo's)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--threads", type=int, default=1, help="torch.set_num_threads for both")
     parser.add_argument("--config", nargs="*", default=[], metavar="KEY=VALUE",
-                        help="override fields of the course's DQNConfig / TD3Config")
+                        help="override fields of the course's DQNConfig / TD3Config / SACConfig")
     parser.add_argument("--only", choices=["course", "sb3"], help="run one side only")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     overrides = dict(map(_override, args.config))
     ours, theirs = {"dqn": (course_dqn, sb3_dqn_cartpole), "td3": (course_td3, sb3_td3_pendulum),
-                    "a2c": (course_a2c, sb3_a2c_cartpole)}[args.algo]
+                    "a2c": (course_a2c, sb3_a2c_cartpole), "sac": (course_sac, sb3_sac_pendulum)}[args.algo]
     sb3_kwargs = {"total_steps": args.sb3_steps} if args.algo == "a2c" and args.sb3_steps else {}
     sides = (("course", lambda seed: ours(seed, overrides)),
              ("sb3", lambda seed: theirs(seed, threads=args.threads, **sb3_kwargs)))

@@ -121,7 +121,7 @@ def squashed_gaussian_sample(mean, log_std, eps, action_low, action_high):
     ("soft_target", "alpha and the critics not detached (no torch.no_grad)", _target(no_grad=False),
      {"test_shape_and_no_gradient"}),
     ("soft_target", "critics evaluated at the stored action", _target(critic_args="batch.next_obs, batch.action"),
-     {"test_critics_at_next_state_and_sampled_action", "test_matches_reference_on_halfcheetah"}),
+     {"test_hand_computed", "test_critics_at_next_state_and_sampled_action", "test_matches_reference_on_halfcheetah"}),
     ("soft_target", "critics evaluated at s instead of s'", _target(critic_args="batch.obs, next_action"),
      {"test_critics_at_next_state_and_sampled_action", "test_matches_reference_on_halfcheetah"}),
     ("soft_target", "entropy bonus outside the discount", """

@@ -101,7 +101,12 @@ def grad_of(t: torch.Tensor) -> torch.Tensor:
 def pendulum_loop(total_steps: int) -> LoopConfig:
     """The SAC learning check's budget on Pendulum: the loop's defaults, stopping at -250.
 
-    Measured with the reference solutions on 10 seeds (see the learning check's docstring)."""
+    Measured with the reference solutions, ``train_sac("Pendulum-v1", ..., config=SACConfig(),
+    loop=pendulum_loop(12_000), seed=s)`` for s = 0..9 (evaluations every 500 steps, 5 episodes): the first
+    evaluation at -250 came at 3000, 4500, 3000, 3000, 3500, 3500, 3500, 3000, 3000 and 3500 steps (median
+    3250), 11.5-20 s of CPU each (evaluations included) on a 2-core machine at load 8-13. The check uses
+    seeds 0-2 (3000-4500) and gives them 8000 steps.
+    """
     return LoopConfig(total_steps=total_steps, stop_at=-250.0, eval_every=500, eval_episodes=5)
 
 

@@ -168,7 +168,7 @@ def test_terminated_vs_truncated(submission):
                "policy's squashed mean reach a mean evaluation return of -250 (5 episodes) within 8,000 "
                "environment steps for a majority of 3 seeds.")
 def test_sac_learns_pendulum(submission, reference):
-    """Budget: measured with the reference on seeds 0-9 (see cases.pendulum_loop and the notebook's report)."""
+    """Budget: cases.pendulum_loop (the reference reached -250 at 3000-4500 steps on seeds 0-9)."""
     require_pendulum_learning(reference, 8_000, target=submission.soft_target)
 
 
