@@ -24,7 +24,7 @@ detach it). Actions are in the environment's units, so ``log_prob`` is the densi
 environment receives (the half-width enters as -sum_j log half_width_j).
 
 The order of one update follows Stable-Baselines3's SAC (``sac.py: train``): sample a ~ pi(.|s) with
-the reparameterisation, step the temperature, step the twin critics on the soft target, step the actor
+the reparameterisation (and a' ~ pi(.|s') in the same pass), step the temperature, step the twin critics on the soft target, step the actor
 on the same sample (critics frozen), then soft-update the target critics.
 """
 
@@ -147,7 +147,12 @@ class SACAgent:
         pass
 
     def update(self, batch: Batch) -> dict[str, float]:
-        action, log_prob = self.sample(batch.obs)  # (B, act_dim), (B,), gradient into the actor
+        # a ~ pi(.|s) with gradient into the actor, and a' ~ pi(.|s') from the ONLINE actor for the target, in
+        # one pass over the 2B observations (SAC has no target actor; the per-call overhead dominates here)
+        n = len(batch.reward)
+        both_action, both_log_prob = self.sample(torch.cat([batch.obs, batch.next_obs]))  # (2B, act_dim), (2B,)
+        action, log_prob = both_action[:n], both_log_prob[:n]  # (B, act_dim), (B,)
+        next_action, next_log_prob = both_action[n:].detach(), both_log_prob[n:].detach()
         logs = {"entropy": -log_prob.detach().mean().item()}  # the policy's entropy, estimated on replayed states
 
         if self.config.fixed_alpha is None:
@@ -161,8 +166,6 @@ class SACAgent:
         alpha = self.log_alpha.exp()  # 0-dim, requires grad when tuned: the losses below must detach it
         logs["alpha"] = alpha.detach().item()
 
-        with torch.no_grad():
-            next_action, next_log_prob = self.sample(batch.next_obs)  # a' ~ pi(.|s'): the ONLINE actor
         y = self.target_fn(batch, next_action, next_log_prob, self.critic_target, alpha, self.config.gamma)
         q1, q2 = self.critic(batch.obs, batch.action)
         critic_loss = F.mse_loss(q1, y) + F.mse_loss(q2, y)
