@@ -120,7 +120,28 @@ def drive_value_iteration_explorer(page: Page) -> None:
     changed(before, "moving the gamma slider")
 
 
-WIDGETS = {"01_mdp": drive_value_iteration_explorer}
+def drive_boltzmann_explorer(page: Page) -> None:
+    """08's explorer: moving the alpha slider must redraw the Boltzmann target and its best squashed Gaussian."""
+    widget = page.locator(".widget-vbox:has(.widget-slider:has-text('alpha')), "
+                          ".widget-vbox:has(.widget-hslider:has-text('alpha'))").first
+    widget.scroll_into_view_if_needed()
+    image = widget.locator(".jp-OutputArea-output img").first
+    image.wait_for(timeout=60_000)
+    before = image.get_attribute("src") or ""
+    handle = widget.locator(".widget-slider:has-text('alpha') .noUi-handle, "
+                            ".widget-hslider:has-text('alpha') .noUi-handle").first
+    handle.click()
+    for _ in range(10):  # ten steps of 0.05 in log10: alpha 0.3 -> about 0.95
+        handle.press("ArrowRight")
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        if (image.get_attribute("src") or "") != before:
+            return
+        page.wait_for_timeout(300)
+    raise AssertionError("08_sac: the Boltzmann plot did not change after moving the alpha slider")
+
+
+WIDGETS = {"01_mdp": drive_value_iteration_explorer, "08_sac": drive_boltzmann_explorer}
 
 
 def main(only: list[str]) -> int:

@@ -33,19 +33,20 @@ def _accepted(g: float, mean_log_prob: float, target_entropy: float, alpha: floa
        message="The temperature is the dual variable of the constraint H[pi] >= target_entropy, with H estimated "
                "by -mean(log pi). Gradient DESCENT on the loss must RAISE alpha when the entropy is below the "
                "target and LOWER it when above: L = -mean(log_alpha * (log pi + target_entropy)) has dL/dlog_alpha "
-               "= H - target_entropy. Here target_entropy = -1 and alpha = 2. log pi = (1, -0.2): H = -0.4, above "
-               "the target, so dL/dlog_alpha must be > 0 (0.6, or 1.2 if you write the loss with alpha = "
-               "exp(log_alpha)). log pi = (2, 1): H = -1.5, below the target, so it must be < 0 (-0.5, or -1). A "
+               "= H - target_entropy (a mean over the batch). Here target_entropy = -1 and alpha = 0.5. log pi = (1, "
+               "-0.2): H = -0.4, above the target, so dL/dlog_alpha must be > 0 (0.6, or 0.3 if you write the loss "
+               "with alpha = exp(log_alpha)). log pi = (2, 1): H = -1.5, below the target, so it must be < 0 (-0.5, "
+               "or -0.25). A "
                "sign slip here is the slide's own (see the notebook's box).")
 def test_gradient_sign(submission):
     for log_prob, sign, words in (([1.0, -0.2], 1, "above"), ([2.0, 1.0], -1, "below")):
-        _, g, _ = _grads(submission.temperature_loss, log_prob, -1.0)
+        _, g, _ = _grads(submission.temperature_loss, log_prob, -1.0, alpha=0.5)
         mean = sum(log_prob) / 2
         if g * sign <= 0:
             raise Hint(f"with log pi = {log_prob} the entropy {-mean:.2f} is {words} the target -1, but "
                        f"dL/dlog_alpha = {g:.3f} would make gradient descent move alpha the wrong way")
-        assert _accepted(g, mean, -1.0, 2.0), (
-            f"dL/dlog_alpha = {g:.4f}; expected {-(mean - 1):.4f} (or alpha times it, {2 * -(mean - 1):.4f})")
+        assert _accepted(g, mean, -1.0, 0.5), (
+            f"dL/dlog_alpha = {g:.4f}; expected {-(mean - 1):.4f} (or alpha times it, {0.5 * -(mean - 1):.4f})")
 
 
 @check(exercise="temperature_loss", points=2, visibility="public",
@@ -75,9 +76,12 @@ def test_gradient_on_real_samples(submission):
 @check(exercise="temperature_loss", points=1, visibility="hidden",
        message="At the target (mean entropy exactly equal to target_entropy) the temperature has no reason to "
                "move: dL/dlog_alpha must be 0. Use the target_entropy argument as given (a negative number, "
-               "-dim(A) by default), not its absolute value nor a fixed -1.")
+               "-dim(A) by default), not its absolute value nor a fixed -1. (Off the target, it must move.)")
 def test_zero_gradient_at_the_target(submission):
     _, g, _ = _grads(submission.temperature_loss, [2.5, 3.5], -3.0, alpha=0.7)
     assert abs(g) < 1e-5, f"dL/dlog_alpha = {g:.4f} at the target"
     _, g6, _ = _grads(submission.temperature_loss, [5.0, 7.0], -6.0, alpha=0.7)
     assert abs(g6) < 1e-5, f"dL/dlog_alpha = {g6:.4f} at the target -6"
+    # a zero gradient counts only from a loss that moves alpha off the target (here: entropy -4 < -3)
+    _, g_off, _ = _grads(submission.temperature_loss, [3.5, 4.5], -3.0, alpha=0.7)
+    assert g_off < -1e-3, f"dL/dlog_alpha = {g_off:.4f} with the entropy 1 below the target: alpha should rise"
