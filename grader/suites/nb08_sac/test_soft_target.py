@@ -178,11 +178,14 @@ RANDOM_RETURN = -300.0  # about the worst of uniformly random actions over 1000 
 @check(exercise="soft_target", points=3, visibility="hidden", timeout=400, after_others=True, tier="extended",
        message="[extended tier] Inside the course's SAC on HalfCheetah-v5 (default networks, tau = 0.005, the "
                "reference sampler, actor loss, temperature loss and soft update), your target should beat a random "
-               "policy's return by 600 (one 1000-step evaluation episode) within 20,000 environment steps for a "
+               "policy's return by 600 (one 1000-step evaluation episode) within 30,000 environment steps for a "
                "majority of 3 seeds.")
 def test_sac_learns_halfcheetah(submission, reference):
+    """Budget: measured with the reference on seed 0 only (one run of 20k steps, 144 s of CPU at load 5-7):
+    one-episode evaluations every 2k steps -8, -194, 16, -12, 123, 54, 85, 479, so random + 600 = 300 came at 16k.
+    Seeds 1 and 2 were not measured; the check gives every seed 30k steps for that reason."""
     def train(seed):
-        loop = LoopConfig(total_steps=20_000, stop_at=RANDOM_RETURN + 600, eval_every=2_000, eval_episodes=1)
+        loop = LoopConfig(total_steps=30_000, stop_at=RANDOM_RETURN + 600, eval_every=2_000, eval_episodes=1)
         return train_sac(CHEETAH, sample=reference.squashed_gaussian_sample, target=submission.soft_target,
                          actor_loss=reference.sac_actor_loss, temperature_loss=reference.temperature_loss,
                          soft_update=reference.soft_update, config=SACConfig(hidden=(128, 128), tau=0.005),
