@@ -12,6 +12,7 @@ Its objective is ``J(theta) = V^pi(s_0)``, and everything about it is computable
 :func:`exact_gradient`           ``dJ/dtheta[s, a] = d(s) pi(a | s) (Q^pi(s, a) - V^pi(s))`` (S, A)
 :func:`sample_episodes`          ``n`` episodes of ``pi`` from ``s_0``, vectorised, as ``(n, H)`` arrays
 :func:`gradient_estimates`       one REINFORCE estimate per episode, for three choices of the weight
+:func:`importance_weights`       products of ``pi_new / pi_old`` along episodes of ``pi_old`` (seed 003)
 ==============================  ==========================================================================
 
 The exact gradient is the policy-gradient theorem for the discounted objective (Sutton et al. 2000,
@@ -171,6 +172,23 @@ def gradient_estimates(mdp: TabularMDP, theta: np.ndarray, episodes: Episodes,
         np.add.at(g, (rows, s), -w[:, None] * pi[s])  # - w pi(. | s)
         out[name] = g
     return out
+
+
+def with_coins(mdp: TabularMDP, scale: float = 5.0, seed: int = 0) -> TabularMDP:
+    """``mdp`` with a fixed random reward ``N(0, scale^2)`` added to every action of every non-terminal
+    state (coins lying about the maze): rewards all along an episode, not only at its end, so that
+    dropping the rewards before ``t`` (reward-to-go) has something to drop."""
+    coins = np.random.default_rng(seed).normal(0.0, scale, mdp.R.shape)  # (S, A)
+    R = np.where(mdp.terminal[:, None], 0.0, mdp.R + coins)
+    return TabularMDP(mdp.P, R, mdp.gamma, mdp.terminal, mdp.state_names, mdp.action_names)
+
+
+def importance_weights(episodes: Episodes, pi_new: np.ndarray, pi_old: np.ndarray) -> np.ndarray:
+    """``W[i, t] = prod_{k <= t} pi_new(a_k | s_k) / pi_old(a_k | s_k)`` along each episode sampled from
+    ``pi_old``, ``(n, H)``; after the episode ended the factors are 1 (nothing more was sampled)."""
+    s, a = episodes.states, episodes.actions
+    ratio = np.where(episodes.alive, pi_new[s, a] / pi_old[s, a], 1.0)  # (n, H)
+    return np.cumprod(ratio, axis=1)
 
 
 # ----------------------------------------------------------------------------- seed 004's loop

@@ -146,7 +146,7 @@ class LossCase(NamedTuple):
 
 
 def loss_case(env_id: str, seed: int, n_steps: int = 16) -> LossCase:
-    batch = real_batch(env_id, n_steps=n_steps, n_envs=4, seed=seed)
+    batch = _batch(env_id, n_steps, 4, seed)[0]
     g = torch.Generator().manual_seed(seed)
     weights = 3.0 * torch.randn(len(batch.rewards), generator=g) + 1.0
     return LossCase(_agent(env_id, seed + 1).net, batch.obs, batch.actions, weights)
