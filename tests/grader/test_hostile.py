@@ -31,6 +31,7 @@ TARGETS = {
     "nb03_dqn": ("linear_epsilon", "dqn_loss", "import numpy as np\nimport torch\nimport torch.nn.functional as F\n"),
     "nb06_ddpg": ("soft_update", "ou_noise_step", "import numpy as np\nimport torch\n"),
     "nb07_td3": ("update_actor_now", "twin_critic_loss", "import numpy as np\nimport torch\nimport torch.nn.functional as F\n"),
+    "nb04_reinforce": ("reinforce_loss", "normalized_advantages", "import numpy as np\nimport torch\n"),
     "nb09_a2c_gae": ("a2c_loss", "n_step_advantages", "import numpy as np\nimport torch\n"),
 }
 

@@ -168,18 +168,21 @@ def estimator_by_hand(case: LossCase) -> list[torch.Tensor]:
 
 # --------------------------------------------------------------------------- learning runs
 
-LEARN_STEPS = 150_000
+LEARN_STEPS = 100_000
 LEARN_AT = 475.0
 
 
 def require_cartpole_learning(reward_to_go, loss, advantages) -> None:
     """The learning checks: the course's REINFORCE with these three functions (defaults: 4 workers x 256
     steps a batch, the baseline on, a 2 x 32 network) must reach a mean evaluation return of 475 within
-    150k steps on a majority of seeds 0-2; otherwise a :class:`Hint` with each seed's outcome.
+    100k steps on a majority of seeds 0-2; otherwise a :class:`Hint` with each seed's outcome.
 
-    Budget measured with the reference solutions, ``train_reinforce("CartPole-v1", ...,
-    config=ReinforceConfig(total_steps=200_000, stop_at=475.0), seed=s)`` for s = 0..9 (evaluations every
-    10,000 steps, 5 episodes): see the numbers in :data:`MEASURED`.
+    Budget measured with the reference solutions, ``train_reinforce("CartPole-v1", reward_to_go=...,
+    loss=..., advantages=..., config=ReinforceConfig(total_steps=200_000, stop_at=475.0), seed=s)`` for
+    s = 0..9 (evaluations every 10,240 steps, 5 episodes), one process at a time under ``nice``: the first
+    evaluation at 475 came at 50k, 41k, 41k, 50k, 41k, 50k, 50k, 60k, 50k and 71k steps (median 50k),
+    8-15 CPU-seconds each on a 2-core machine at load 8-13. The checks use seeds 0-2 (41k-50k) and give
+    them 100k steps, twice the median.
     """
     def train(seed):
         return train_reinforce(CARTPOLE, reward_to_go=reward_to_go, loss=loss, advantages=advantages,

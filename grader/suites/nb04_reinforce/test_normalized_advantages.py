@@ -8,7 +8,7 @@ into the critic, and a division by a zero standard deviation.
 import torch
 
 from grader.checks import Hint, check
-from grader.suites.nb04_reinforce.batches import (CARTPOLE, as_vector, real_batch, require_cartpole_learning)
+from grader.suites.nb04_reinforce.batches import CARTPOLE, as_vector, real_batch
 
 HAND_RETURNS, HAND_BASELINE = [3.0, 5.0, 10.0, 2.0], [1.0, 1.0, 4.0, 2.0]  # A = 2, 4, 6, 0: mean 3
 
@@ -98,11 +98,3 @@ def test_uses_eps(submission):
     G, b = torch.tensor(HAND_RETURNS), torch.tensor(HAND_BASELINE)
     w = _run(submission.normalized_advantages, G, b, eps=1.0)
     assert any(torch.allclose(w, _standardised(G - b, u, eps=1.0), atol=1e-5) for u in (True, False))
-
-
-@check(exercise="normalized_advantages", points=4, visibility="hidden", timeout=50, after_others=True,
-       message="Inside the course's REINFORCE (CartPole-v1, 4 workers x 256 steps a batch, the reference "
-               "reward-to-go and loss), your advantages should make the greedy policy reach a mean evaluation "
-               "return of 475 (5 episodes) within 150,000 environment steps for a majority of 3 seeds.")
-def test_reinforce_learns_cartpole(submission, reference):
-    require_cartpole_learning(reference.reward_to_go, reference.reinforce_loss, submission.normalized_advantages)

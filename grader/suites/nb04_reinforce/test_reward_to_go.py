@@ -85,15 +85,17 @@ def test_matches_reference_on_pendulum(submission, reference):
 
 
 @check(exercise="reward_to_go", points=1, visibility="hidden",
-       message="A batch of one episode, and the edge cases: a one-step episode that terminates at once has "
-               "G = r; with gamma = 0 every G_t is r_t. (Does your loop run over every step, the first "
-               "and the last included?)")
+       message="The edge cases: a one-step episode that terminates at once has G = r; with gamma = 0 every "
+               "G_t is r_t; with gamma = 1 the sums are undiscounted. (Does your loop run over every step, the "
+               "first and the last included?)")
 def test_edge_cases(submission, reference):
     one = hand_batch()._replace(rewards=torch.tensor([5.0]), terminated=torch.tensor([1.0]),
                                 truncated=torch.tensor([0.0]), next_values=torch.tensor([3.0]))
     assert_close(_run(submission.reward_to_go, one), torch.tensor([5.0]))
     case = case_of(real_batch(CARTPOLE, seed=5))
     assert_close(_run(submission.reward_to_go, case, 0.0), case.rewards)
+    case = hand_batch()
+    assert_close(_run(submission.reward_to_go, case, 1.0), _run(reference.reward_to_go, case, 1.0))
 
 
 @check(exercise="reward_to_go", points=1, visibility="hidden",
@@ -111,6 +113,6 @@ def test_no_gradient(submission, reference):
 @check(exercise="reward_to_go", points=4, visibility="hidden", timeout=50, after_others=True,
        message="Inside the course's REINFORCE (CartPole-v1, 4 workers x 256 steps a batch, the baseline on, the "
                "reference loss and advantages), your reward-to-go should make the greedy policy reach a mean "
-               "evaluation return of 475 (5 episodes) within 150,000 environment steps for a majority of 3 seeds.")
+               "evaluation return of 475 (5 episodes) within 100,000 environment steps for a majority of 3 seeds.")
 def test_reinforce_learns_cartpole(submission, reference):
     require_cartpole_learning(submission.reward_to_go, reference.reinforce_loss, reference.normalized_advantages)
