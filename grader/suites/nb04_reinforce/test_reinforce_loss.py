@@ -114,7 +114,7 @@ def test_gradient_is_the_estimator_on_pendulum(submission):
     _compare_with_estimator(submission, PENDULUM, seed=1)
 
 
-@check(exercise="reinforce_loss", points=4, visibility="hidden", timeout=50, after_others=True,
+@check(exercise="reinforce_loss", points=4, visibility="hidden", timeout=30, after_others=True,
        message="Inside the course's REINFORCE (CartPole-v1, 4 workers x 256 steps a batch, the baseline on, the "
                "reference reward-to-go and advantages), your loss should make the greedy policy reach a mean "
                "evaluation return of 475 (5 episodes) within 100,000 environment steps for a majority of 3 seeds.")

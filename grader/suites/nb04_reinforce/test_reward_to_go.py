@@ -110,7 +110,7 @@ def test_no_gradient(submission, reference):
     assert_close(as_vector(mine.detach(), len(case.rewards), "returns"), _run(reference.reward_to_go, case))
 
 
-@check(exercise="reward_to_go", points=4, visibility="hidden", timeout=50, after_others=True,
+@check(exercise="reward_to_go", points=4, visibility="hidden", timeout=25, after_others=True,
        message="Inside the course's REINFORCE (CartPole-v1, 4 workers x 256 steps a batch, the baseline on, the "
                "reference loss and advantages), your reward-to-go should make the greedy policy reach a mean "
                "evaluation return of 475 (5 episodes) within 100,000 environment steps for a majority of 3 seeds.")
