@@ -260,6 +260,7 @@ def sb3_ppo_cartpole(seed: int, total_steps: int = 100_000, eval_every: int = 1_
                 **kwargs)
     return _run(model, "CartPole-v1", seed, total_steps, eval_every, eval_episodes, threshold)
 
+
 RUNS = {"dqn": sb3_dqn_cartpole, "td3": sb3_td3_pendulum, "a2c": sb3_a2c_cartpole,
         "ppo": sb3_ppo_cartpole}
 
