@@ -15,6 +15,16 @@ def as_finite(x: torch.Tensor, what: str) -> torch.Tensor:
     return x
 
 
+def as_loss(loss) -> torch.Tensor:
+    """A returned loss, validated: a scalar tensor (a mean over the batch), finite."""
+    if not isinstance(loss, torch.Tensor) or loss.dim() != 0:
+        shape = tuple(loss.shape) if isinstance(loss, torch.Tensor) else type(loss).__name__
+        raise Hint(f"returned {shape}; expected a scalar tensor (a mean over the batch)")
+    if not torch.isfinite(loss):
+        raise Hint("the loss is nan or inf")
+    return loss
+
+
 def check_follows_target(y: torch.Tensor, y_other: torch.Tensor, batch: Batch, hint: str) -> None:
     """``y`` and ``y_other``: one function's targets on ``batch`` with two different target networks. On the
     rows that did not terminate they must differ: a y that ignores the target network (zeros, r alone, a

@@ -20,6 +20,7 @@ from course.envs import spaces
 from course.reinforce import EpisodeBatch, ReinforceAgent, ReinforceConfig, episode_batch, train_reinforce
 from course.rollout import EnvState, Rollout, RolloutBuffer, collect, make_vector_env
 from grader.checks import Hint
+from grader.suites.common import as_loss  # noqa: F401  (the suite's tests import it from here)
 from grader.suites.nb06_ddpg.batches import majority_learns
 
 CARTPOLE, PENDULUM = "CartPole-v1", "Pendulum-v1"
@@ -108,15 +109,6 @@ def as_vector(x, n: int, what: str) -> torch.Tensor:
     if not torch.isfinite(x).all():
         raise Hint(f"{what} contains nan or inf")
     return x
-
-
-def as_loss(loss) -> torch.Tensor:
-    if not isinstance(loss, torch.Tensor) or loss.dim() != 0:
-        shape = tuple(loss.shape) if isinstance(loss, torch.Tensor) else type(loss).__name__
-        raise Hint(f"returned {shape}; expected a scalar tensor (a mean over the batch)")
-    if not torch.isfinite(loss):
-        raise Hint("the loss is nan or inf")
-    return loss
 
 
 def assert_close(actual: torch.Tensor, expected, rtol: float = 1e-5, atol: float = 1e-4) -> None:

@@ -21,6 +21,7 @@ from course.envs import spaces
 from course.onpolicy import A2CAgent, A2CConfig, train_a2c
 from course.rollout import EnvState, Rollout, RolloutBuffer, collect, make_vector_env
 from grader.checks import Hint
+from grader.suites.common import as_loss  # noqa: F401  (the suite's tests import it from here)
 from grader.suites.nb06_ddpg.batches import majority_learns
 
 CARTPOLE, PENDULUM = "CartPole-v1", "Pendulum-v1"
@@ -181,10 +182,3 @@ def loss_inputs(net: torch.nn.Module, case: LossCase):
     return dist.log_prob(case.actions), net.value(case.obs), dist.entropy()
 
 
-def as_loss(loss) -> torch.Tensor:
-    if not isinstance(loss, torch.Tensor) or loss.dim() != 0:
-        shape = tuple(loss.shape) if isinstance(loss, torch.Tensor) else type(loss).__name__
-        raise Hint(f"returned {shape}; expected a scalar tensor (a mean over the batch)")
-    if not torch.isfinite(loss):
-        raise Hint("the loss is nan or inf")
-    return loss

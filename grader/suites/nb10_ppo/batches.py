@@ -23,6 +23,7 @@ from course.onpolicy import A2CAgent, A2CConfig
 from course.ppo import PPOConfig, train_ppo
 from course.rollout import EnvState, RolloutBuffer, collect, make_vector_env
 from grader.checks import Hint
+from grader.suites.common import as_loss  # noqa: F401  (the suite's tests import it from here)
 from grader.suites.nb06_ddpg.batches import majority_learns
 
 CARTPOLE, PENDULUM, HALFCHEETAH = "CartPole-v1", "Pendulum-v1", "HalfCheetah-v5"
@@ -92,15 +93,6 @@ def as_vector(x, like: torch.Tensor, what: str) -> torch.Tensor:
     if not torch.isfinite(x).all():
         raise Hint(f"{what} contains nan or inf")
     return x.float()
-
-
-def as_loss(loss) -> torch.Tensor:
-    if not isinstance(loss, torch.Tensor) or loss.dim() != 0:
-        shape = tuple(loss.shape) if isinstance(loss, torch.Tensor) else type(loss).__name__
-        raise Hint(f"returned {shape}; expected a scalar tensor (a mean over the batch)")
-    if not torch.isfinite(loss):
-        raise Hint("the loss is nan or inf")
-    return loss
 
 
 def as_scalar(x, what: str) -> float:
