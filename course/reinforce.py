@@ -40,13 +40,11 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import gymnasium as gym
-import numpy as np
 import torch
 
 from course.envs import spaces
 from course.loop import EvalSchedule, RunResult
-from course.networks import CategoricalActorCritic, GaussianActorCritic, as_tensor
-from course.onpolicy import run_on_policy
+from course.onpolicy import A2CAgent, run_on_policy
 from course.rollout import Rollout
 
 
@@ -96,51 +94,20 @@ class ReinforceConfig:
     stop_at: float | None = None  # stop once a mean evaluation return reaches this value
 
 
-class ReinforceAgent:
+class ReinforceAgent(A2CAgent):
     """REINFORCE built from the student's ``reward_to_go``, ``loss`` and ``advantages``; an
-    :class:`course.onpolicy.OnPolicyAgent` of the rollout loop. The networks are the on-policy
-    actor-critics of :mod:`course.networks` (softmax for a discrete action space; Gaussian with a
-    state-independent std otherwise, whose mean is what :meth:`policy` plays at test time)."""
+    :class:`course.onpolicy.OnPolicyAgent` of the rollout loop. Acting, the networks and evaluation are
+    A2CAgent's (softmax for a discrete action space; Gaussian with a state-independent std otherwise, whose
+    mean is what ``policy`` plays at test time); what differs is :meth:`update`."""
 
     def __init__(self, observation_space: gym.spaces.Box, action_space: gym.Space, *, reward_to_go: Callable,
                  loss: Callable, advantages: Callable | None = None, config: ReinforceConfig = ReinforceConfig(),
                  seed: int = 0):
         if config.baseline and advantages is None:
             raise ValueError("config.baseline needs the advantages function")
-        torch.manual_seed(seed)
-        obs_dim = observation_space.shape[0]
-        self.discrete = isinstance(action_space, gym.spaces.Discrete)
-        if self.discrete:
-            self.net = CategoricalActorCritic(obs_dim, int(action_space.n), config.hidden)
-        else:
-            self.net = GaussianActorCritic(obs_dim, action_space, config.hidden, config.log_std_init)
-            self.low, self.high = action_space.low, action_space.high
-        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr)
-        self.config, self.reward_to_go, self.loss_fn, self.advantages_fn = config, reward_to_go, loss, advantages
-        self.generator = torch.Generator().manual_seed(seed)  # action sampling
-
-    @torch.no_grad()
-    def act(self, obs: torch.Tensor):
-        dist = self.net.dist(obs)
-        if self.discrete:  # Distribution.sample takes no generator; multinomial does
-            actions = torch.multinomial(dist.probs, 1, generator=self.generator).squeeze(-1)
-        else:
-            base = dist.base_dist
-            actions = base.loc + base.scale * torch.randn(base.loc.shape, generator=self.generator)
-        return actions, dist.log_prob(actions), self.net.value(obs)
-
-    @torch.no_grad()
-    def value(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.net.value(obs)
-
-    def to_env(self, actions: torch.Tensor) -> np.ndarray:
-        return actions.numpy() if self.discrete else np.clip(actions.numpy(), self.low, self.high)
-
-    @torch.no_grad()
-    def policy(self, obs: np.ndarray):
-        """The action evaluation plays: the most likely one (the Gaussian's mean), no sampling."""
-        action = self.net.mode(as_tensor(obs)[None])[0]
-        return int(action) if self.discrete else np.clip(action.numpy(), self.low, self.high)
+        super().__init__(observation_space, action_space, advantages=advantages, loss=loss, config=config, seed=seed)
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr)  # not fused: as measured for 04
+        self.reward_to_go = reward_to_go
 
     def weights(self, batch: EpisodeBatch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """(returns G (B,), the policy's weights (B,), V_phi(s) (B,) with gradient) of one batch."""
