@@ -5,6 +5,9 @@ starts the student process, the only place where submitted code runs. This side 
 line of defence: a wall-clock backstop for the whole judge (``BACKSTOP_FACTOR`` times the sum
 of the checks' CPU budgets, plus start-up), after which the judge's process group is killed, and
 a strict reading of the judge's records (known checks, known statuses, clipped strings).
+
+A judge is forked by the grading process's judge server (:mod:`grader.judgeserver`), which has
+already imported torch and pytest, or, if that is off or fails, started as a fresh interpreter.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from grader import protocol
+from grader.judgeserver import ServedJudge, served_judge
 from grader.reaper import kill_uid, uid_for_judge
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -39,16 +43,19 @@ def run_judge(suite_path: Path, exercise: str, source: str, imports: list[str], 
     deadline = protocol.BACKSTOP_FACTOR * cpu_s + protocol.STARTUP_S
     with tempfile.TemporaryDirectory(prefix="grader-judge-") as tmp:
         env = _judge_env(tmp)
-        proc = subprocess.Popen([sys.executable, "-m", "grader.judge"], stdin=subprocess.PIPE,
-                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, cwd=tmp, env=env,
-                                start_new_session=True)
+        # warm: forked by this process's judge server, with torch and pytest imported (grader.judgeserver)
+        proc = served_judge(_judge_env(""), tmp, env)
+        if proc is None:  # cold: a fresh interpreter
+            proc = subprocess.Popen([sys.executable, "-m", "grader.judge"], stdin=subprocess.PIPE,
+                                    stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, cwd=tmp, env=env,
+                                    start_new_session=True)
         stopped = ""
         try:
             out, _ = proc.communicate(job.to_json().encode(), timeout=deadline)
         except subprocess.TimeoutExpired:
             stopped = f"stopped after {deadline:.0f} s of wall time (the grader's backstop)"
             _kill_group(proc)
-            out, _ = proc.communicate()
+            out, _ = proc.drain() if isinstance(proc, ServedJudge) else proc.communicate()
         finally:
             _kill_group(proc)
             if os.geteuid() == 0:  # anything the student process left, even if the judge died first
@@ -75,7 +82,9 @@ def _judge_env(tmp: str) -> dict[str, str]:
     return env
 
 
-def _kill_group(proc: subprocess.Popen) -> None:
+def _kill_group(proc: subprocess.Popen | ServedJudge) -> None:
+    if isinstance(proc, ServedJudge) and proc.poll() is not None:
+        return  # reaped by the judge server already: its pid, and so its group's id, may be reused now
     try:
         os.killpg(proc.pid, signal.SIGKILL)
     except (ProcessLookupError, PermissionError):
