@@ -119,7 +119,7 @@ class CategoricalActorCritic(nn.Module):
         self.critic = _orthogonal(mlp(obs_dim, 1, hidden, nn.Tanh), 1.0)
 
     def dist(self, obs: torch.Tensor) -> torch.distributions.Categorical:
-        return torch.distributions.Categorical(logits=self.actor(obs))
+        return torch.distributions.Categorical(logits=self.actor(obs), validate_args=False)  # the course's own inputs
 
     def value(self, obs: torch.Tensor) -> torch.Tensor:
         return self.critic(obs).squeeze(-1)  # (B, 1) -> (B,)
@@ -156,7 +156,8 @@ class GaussianActorCritic(nn.Module):
     def dist(self, obs: torch.Tensor) -> torch.distributions.Distribution:
         mean = self.center + self.half_width * self.actor(obs)  # (B, act_dim)
         std = self.half_width * self.log_std.exp()  # (act_dim,), broadcast over the batch
-        return torch.distributions.Independent(torch.distributions.Normal(mean, std), 1)
+        return torch.distributions.Independent(torch.distributions.Normal(mean, std, validate_args=False), 1,
+                                               validate_args=False)  # the course's own inputs
 
     def value(self, obs: torch.Tensor) -> torch.Tensor:
         return self.critic(obs).squeeze(-1)  # (B, 1) -> (B,)
