@@ -1,7 +1,12 @@
 """The solved notebooks in JupyterLab, in a real browser: each one opened in headless Chromium, Run All,
 no error output in any cell, the widgets driven by clicks, and a screenshot per notebook under build/browser/.
 
-    ./dev browser [01_mdp ...]     (CI: .ci/run, after ./dev test)
+    ./dev browser                          every notebook, Run All (about 7 minutes)
+    ./dev browser 01_mdp ...               those notebooks, Run All
+    ./dev browser --to-widget 09_a2c_gae   that notebook's cells up to its widget, run in the browser
+                                           ("Run All Above Selected Cell", then the widget's cell), and
+                                           the widget driven; what CI does for the notebooks whose
+                                           widget comes before their training runs
 
 Needs Debian's `chromium` (/usr/bin/chromium; .ci/run installs it) and Playwright (the `test` extra); no
 browser is downloaded. Runs in fast mode (COURSE_FAST=1), like the nbval run of ./dev test.
@@ -9,6 +14,7 @@ browser is downloaded. Runs in fast mode (COURSE_FAST=1), like the nbval run of 
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import secrets
@@ -54,6 +60,14 @@ def start_lab(root: Path, port: int, token: str) -> subprocess.Popen:
 
 
 def run_all(page: Page, url: str, name: str) -> None:
+    open_notebook(page, url)
+    menu(page, "Run All Cells")
+    wait_idle(page, name)
+    page.keyboard.press("Control+s")
+    page.wait_for_timeout(1_500)
+
+
+def open_notebook(page: Page, url: str) -> None:
     page.goto(url)
     page.wait_for_selector(".jp-Notebook", timeout=120_000)
     select = page.locator(".jp-Dialog button:has-text('Select')")  # "Select Kernel", if JupyterLab asks
@@ -63,27 +77,54 @@ def run_all(page: Page, url: str, name: str) -> None:
     except Exception:  # noqa: BLE001 -- no dialog: the kernel started by itself
         pass
     page.wait_for_selector(".jp-Notebook-ExecutionIndicator[data-status='idle']", timeout=300_000)
-    page.click(".lm-MenuBar-itemLabel:text-is('Run')")
-    page.click(".lm-Menu-itemLabel:text-is('Run All Cells')")
+
+
+def wait_idle(page: Page, name: str) -> None:
     page.wait_for_timeout(2_000)
     deadline = time.monotonic() + RUN_ALL_TIMEOUT_S
     while time.monotonic() < deadline:  # done when the kernel is idle and no prompt shows [*]
         busy = page.locator(".jp-InputPrompt:has-text('[*]')").count()
         if not busy and page.locator(".jp-Notebook-ExecutionIndicator[data-status='idle']").count():
-            break
+            return
         page.wait_for_timeout(1_000)
-    else:
-        raise AssertionError(f"{name}: Run All did not finish within {RUN_ALL_TIMEOUT_S} s")
+    raise AssertionError(f"{name}: the cells did not finish within {RUN_ALL_TIMEOUT_S} s")
+
+
+def menu(page: Page, item: str) -> None:
+    page.click(".lm-MenuBar-itemLabel:text-is('Run')")
+    page.click(f".lm-Menu-itemLabel:text-is('{item}')")
+
+
+def run_to_widget(page: Page, url: str, path: Path, marker: str) -> int:
+    """Select the cell whose code contains ``marker`` (the widget's call), run every cell above it and
+    then that cell, from JupyterLab's Run menu; save. Returns the cell's index (from 0)."""
+    cells = json.loads(path.read_text())["cells"]
+    index = next(i for i, cell in enumerate(cells) if cell["cell_type"] == "code" and marker in "".join(cell["source"]))
+    open_notebook(page, url)
+    page.locator(".jp-Notebook .jp-Cell").first.click(position={"x": 4, "y": 4})  # the first cell, selected
+    page.keyboard.press("Escape")  # command mode: the arrows move the selection
+    for _ in range(index):
+        page.keyboard.press("ArrowDown")
+    active = page.locator(".jp-Notebook .jp-Cell.jp-mod-active .jp-InputArea")
+    if marker not in active.inner_text():
+        raise AssertionError(f"{path.stem}: could not select the cell with {marker!r}")
+    menu(page, "Run All Above Selected Cell")
+    wait_idle(page, path.stem)
+    menu(page, "Run Selected Cell and Do not Advance")
+    wait_idle(page, path.stem)
     page.keyboard.press("Control+s")
     page.wait_for_timeout(1_500)
+    return index
 
 
-def errors_in(path: Path) -> list[str]:
-    """Error outputs of the saved notebook, and code cells that never ran."""
+def errors_in(path: Path, upto: int | None = None) -> list[str]:
+    """Error outputs of the saved notebook, and code cells that never ran (up to cell ``upto``, counted
+    from 0, if given)."""
     nb = json.loads(path.read_text())
-    bad = [f"cell {i + 1} did not run" for i, cell in enumerate(nb["cells"])
+    cells = nb["cells"] if upto is None else nb["cells"][:upto + 1]
+    bad = [f"cell {i + 1} did not run" for i, cell in enumerate(cells)
            if cell["cell_type"] == "code" and cell["source"] and not cell.get("execution_count")]
-    for i, cell in enumerate(nb["cells"]):
+    for i, cell in enumerate(cells):
         for out in cell.get("outputs", []):
             if out.get("output_type") == "error":
                 bad.append(f"cell {i + 1}: {out.get('ename')}: {out.get('evalue')}")
@@ -120,31 +161,44 @@ def drive_value_iteration_explorer(page: Page) -> None:
     changed(before, "moving the gamma slider")
 
 
-def drive_boltzmann_explorer(page: Page) -> None:
-    """08's explorer: moving the alpha slider must redraw the Boltzmann target and its best squashed Gaussian."""
-    widget = page.locator(".widget-vbox:has(.widget-slider:has-text('alpha')), "
-                          ".widget-vbox:has(.widget-hslider:has-text('alpha'))").first
+def slider_changes_picture(page: Page, name: str, label: str, key: str, presses: int) -> None:
+    """In the widget that has a slider called ``label``: ``presses`` of ``key`` on that slider's handle must
+    redraw the widget's plot."""
+    sliders = [f".widget-slider:has-text('{label}')", f".widget-hslider:has-text('{label}')"]
+    widget = page.locator(", ".join(f".widget-vbox:has({x})" for x in sliders)).first
     widget.scroll_into_view_if_needed()
     image = widget.locator(".jp-OutputArea-output img").first
     image.wait_for(timeout=60_000)
     before = image.get_attribute("src") or ""
-    handle = widget.locator(".widget-slider:has-text('alpha') .noUi-handle, "
-                            ".widget-hslider:has-text('alpha') .noUi-handle").first
+    handle = widget.locator(", ".join(f"{x} .noUi-handle" for x in sliders)).first
     handle.click()
-    for _ in range(10):  # ten steps of 0.05 in log10: alpha 0.3 -> about 0.95
-        handle.press("ArrowRight")
+    for _ in range(presses):
+        handle.press(key)
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline:
         if (image.get_attribute("src") or "") != before:
             return
         page.wait_for_timeout(300)
-    raise AssertionError("08_sac: the Boltzmann plot did not change after moving the alpha slider")
+    raise AssertionError(f"{name}: the plot did not change after moving the {label} slider")
 
 
-WIDGETS = {"01_mdp": drive_value_iteration_explorer, "08_sac": drive_boltzmann_explorer}
+def drive_boltzmann_explorer(page: Page) -> None:
+    """08's explorer: the alpha slider redraws the Boltzmann target and its best squashed Gaussian."""
+    slider_changes_picture(page, "08_sac", "alpha", "ArrowRight", 10)  # 10 steps of 0.05 in log10: 0.3 -> ~0.95
 
 
-def main(only: list[str]) -> int:
+def drive_gae_explorer(page: Page) -> None:
+    """09's explorer: the lambda slider and the gamma slider each redraw the advantages and the weights."""
+    slider_changes_picture(page, "09_a2c_gae", "lambda", "ArrowLeft", 20)  # 0.95 -> 0.75
+    slider_changes_picture(page, "09_a2c_gae", "gamma", "ArrowLeft", 10)  # 0.99 -> 0.94
+
+
+WIDGETS = {"01_mdp": drive_value_iteration_explorer, "08_sac": drive_boltzmann_explorer,
+           "09_a2c_gae": drive_gae_explorer}
+WIDGET_CELLS = {"08_sac": "boltzmann_explorer(", "09_a2c_gae": "gae_explorer("}  # for --to-widget
+
+
+def main(only: list[str], to_widget: list[str]) -> int:
     start = time.monotonic()
     shutil.rmtree(OUT, ignore_errors=True)
     OUT.mkdir(parents=True)
@@ -166,19 +220,24 @@ def main(only: list[str]) -> int:
             if (defaults.get("fetchNews"), defaults.get("checkForUpdates")) != ("false", False):
                 failures.append(f"JupyterLab's news pop-up is not turned off: {defaults}")
             for path in sorted(nbs.glob("[0-9][0-9]_*.ipynb")):
-                if only and path.stem not in only:
+                if (only or to_widget) and path.stem not in only + to_widget:
                     continue
                 tick = time.monotonic()
+                url = f"http://127.0.0.1:{port}/lab/tree/{path.name}?reset&token={token}"  # ?reset: only this one open
                 try:
-                    # ?reset: a fresh workspace, so that only this notebook is open
-                    run_all(page, f"http://127.0.0.1:{port}/lab/tree/{path.name}?reset&token={token}", path.stem)
-                    failures += [f"{path.stem}, {e}" for e in errors_in(path)]
+                    if path.stem in to_widget:
+                        upto = run_to_widget(page, url, path, WIDGET_CELLS[path.stem])
+                        failures += [f"{path.stem}, {e}" for e in errors_in(path, upto)]
+                    else:
+                        run_all(page, url, path.stem)
+                        failures += [f"{path.stem}, {e}" for e in errors_in(path)]
                     if path.stem in WIDGETS:
                         WIDGETS[path.stem](page)
                 except Exception as exc:  # noqa: BLE001 -- report every notebook, then fail
                     failures.append(f"{path.stem}: {type(exc).__name__}: {exc}".splitlines()[0])
                 page.screenshot(path=str(OUT / f"{path.stem}.png"), full_page=False)
-                print(f"{path.stem}: {time.monotonic() - tick:.0f} s, screenshot {OUT / (path.stem + '.png')}")
+                how = "to its widget" if path.stem in to_widget else "Run All"
+                print(f"{path.stem} ({how}): {time.monotonic() - tick:.0f} s, screenshot {OUT / (path.stem + '.png')}")
                 for kernel in page.request.get(f"{api}?token={token}").json():  # free the CPU for the next one
                     page.request.delete(f"{api}/{kernel['id']}?token={token}")
             browser.close()
@@ -192,4 +251,9 @@ def main(only: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))  # optional: notebook names (01_mdp ...) to run only those
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("only", nargs="*", metavar="NOTEBOOK", help="Run All in these (default: every notebook)")
+    parser.add_argument("--to-widget", nargs="+", default=[], choices=sorted(WIDGET_CELLS), metavar="NOTEBOOK",
+                        help=f"run these only up to their widget, and drive it ({', '.join(sorted(WIDGET_CELLS))})")
+    args = parser.parse_args()
+    sys.exit(main(args.only, args.to_widget))
