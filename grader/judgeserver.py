@@ -50,17 +50,18 @@ class ServedJudge:
         self.server, self.pid, self.returncode = server, pid, None
         self._stdin, self._stdout, self._out = stdin_w, stdout_r, bytearray()
 
-    def communicate(self, data: bytes, timeout: float) -> tuple[bytes, None]:
+    def communicate(self, data: bytes = b"", timeout: float | None = None) -> tuple[bytes, None]:
         """Write ``data`` to the judge's stdin and close it; read its stdout until EOF and wait for the
-        judge's exit, as ``Popen.communicate`` does (``subprocess.TimeoutExpired`` after ``timeout``)."""
+        judge's exit, as ``Popen.communicate`` does (``subprocess.TimeoutExpired`` after ``timeout``;
+        called again after a kill, it returns everything the judge wrote)."""
         if self._stdin is not None:
             writer = threading.Thread(target=_write_all, args=(self._stdin, data), daemon=True)
             self._stdin = None
             writer.start()
-        end = time.monotonic() + timeout
+        end = None if timeout is None else time.monotonic() + timeout
         while self._stdout is not None:
-            left = end - time.monotonic()
-            if left <= 0:
+            left = None if end is None else end - time.monotonic()
+            if left is not None and left <= 0:
                 raise subprocess.TimeoutExpired("grader.judge", timeout)
             ready, _, _ = select.select([self._stdout], [], [], left)
             if ready:
@@ -71,15 +72,8 @@ class ServedJudge:
                     os.close(self._stdout)
                     self._stdout = None
         if self.returncode is None:  # as Popen.communicate: the judge's exit too, not only its output's end
-            self.wait(timeout=max(end - time.monotonic(), 0.0))
+            self.wait(timeout=None if end is None else max(end - time.monotonic(), 0.0))
         return bytes(self._out), None
-
-    def drain(self) -> tuple[bytes, None]:
-        """What the judge wrote before it was killed (its stdout is at EOF once its group is gone)."""
-        try:
-            return self.communicate(b"", timeout=5.0)
-        except subprocess.TimeoutExpired:
-            return bytes(self._out), None
 
     def poll(self) -> int | None:
         if self.returncode is None:

@@ -55,7 +55,7 @@ def run_judge(suite_path: Path, exercise: str, source: str, imports: list[str], 
         except subprocess.TimeoutExpired:
             stopped = f"stopped after {deadline:.0f} s of wall time (the grader's backstop)"
             _kill_group(proc)
-            out, _ = proc.drain() if isinstance(proc, ServedJudge) else proc.communicate()
+            out, _ = proc.communicate()
         finally:
             _kill_group(proc)
             if os.geteuid() == 0:  # anything the student process left, even if the judge died first
