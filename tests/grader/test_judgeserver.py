@@ -89,6 +89,24 @@ def test_a_new_environment_gets_a_new_server(tmp_path, monkeypatch):
     assert server.proc.poll() is not None, "the old server should have exited"
 
 
+def test_the_backstop_kills_a_warm_judge_and_keeps_its_records(tmp_path, monkeypatch):
+    from grader import protocol
+
+    monkeypatch.setenv("GRADER_WARM_JUDGE", "1")
+    monkeypatch.setattr(protocol, "BACKSTOP_FACTOR", 0.0)  # the whole judge gets STARTUP_S of wall time
+    monkeypatch.setattr(protocol, "STARTUP_S", 4.0)
+    path = _write(tmp_path, "03_dqn.py", """
+        import torch
+
+        def dqn_target(target_net, batch, gamma):
+            while True:
+                pass
+        """)
+    ex = next(e for e in grade(path, jobs=1).exercises if e.name == "dqn_target")
+    assert ex.status == "stopped" and "backstop" in ex.summary, ex.summary
+    assert ex.points == 0 and {c.status for c in ex.checks} <= {"timeout", "not_run"}
+
+
 @pytest.fixture(autouse=True)
 def _close_server():
     yield
