@@ -187,21 +187,3 @@ def pendulum_loop(total_steps: int) -> LoopConfig:
     about 2 ms per step here. The checks give DDPG 5000 steps and TD3 6000, and use seeds 0-2.
     """
     return LoopConfig(total_steps=total_steps, stop_at=-250.0, eval_every=500, eval_episodes=5)
-
-
-def majority_learns(train, seeds: tuple[int, ...]) -> tuple[int, list[str]]:
-    """Run ``train(seed) -> RunResult`` seed after seed until a majority has reached the
-    loop's ``stop_at`` (or can no longer); returns (wins, one line per seed run)."""
-    torch.set_num_threads(1)  # small networks: threads only add overhead (and CPU time)
-    need = len(seeds) // 2 + 1
-    wins, lines = 0, []
-    for i, seed in enumerate(seeds):
-        result = train(seed)
-        won = result.solved_step is not None
-        wins += won
-        best = float(np.max(result.eval_returns)) if len(result.eval_returns) else float("nan")
-        lines.append(f"seed {seed}: " + (f"reached the threshold at step {result.solved_step}" if won
-                                         else f"best evaluation return {best:.0f}"))
-        if wins >= need or wins + len(seeds) - i - 1 < need:
-            break
-    return wins, lines

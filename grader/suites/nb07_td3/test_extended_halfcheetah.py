@@ -13,9 +13,8 @@ numbers were measured with (the course default, 0.02, is tuned for Pendulum).
 from course.loop import LoopConfig
 from course.offpolicy import TD3Config, train_td3
 from grader.checks import Hint, check
-from grader.suites.nb06_ddpg.batches import CHEETAH, majority_learns
-
-RANDOM_RETURN = -300.0  # about the worst of uniformly random actions over 1000 steps (-262 to -298, seeds 0-2)
+from grader.suites.common import HALFCHEETAH_RANDOM_RETURN, majority_learns
+from grader.suites.nb06_ddpg.batches import CHEETAH
 
 
 @check(exercise="td3_target", points=3, visibility="hidden", timeout=400, after_others=True, tier="extended",
@@ -25,7 +24,8 @@ RANDOM_RETURN = -300.0  # about the worst of uniformly random actions over 1000 
                "environment steps for a majority of 3 seeds.")
 def test_td3_learns_halfcheetah(submission, reference):
     def train(seed):
-        loop = LoopConfig(total_steps=20_000, stop_at=RANDOM_RETURN + 600, eval_every=2_000, eval_episodes=1)
+        loop = LoopConfig(total_steps=20_000, stop_at=HALFCHEETAH_RANDOM_RETURN + 600, eval_every=2_000,
+                          eval_episodes=1)
         return train_td3(CHEETAH, target=submission.td3_target, critic_loss=reference.twin_critic_loss,
                          delay_rule=reference.update_actor_now, actor_loss=reference.ddpg_actor_loss,
                          soft_update=reference.soft_update, config=TD3Config(tau=0.005), loop=loop, seed=seed,

@@ -19,8 +19,9 @@ import torch
 from course.offpolicy import TD3Config, train_td3
 from course.replay import Batch
 from grader.checks import Hint, check
+from grader.suites.common import majority_learns
 from grader.suites.nb06_ddpg.batches import (BOX, CHEETAH, HALF_WIDTH, PENDULUM, Recorder, action_space, actor,
-                                             as_target, assert_close, box_actions, majority_learns,
+                                             as_target, assert_close, box_actions,
                                              pendulum_loop, real_batch, twin_critic, with_terminations)
 from grader.testnets import FirstTwo, Twin, Weighted
 from grader.suites.nb06_ddpg.batches import as_finite, check_follows_target_critic

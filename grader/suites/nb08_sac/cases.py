@@ -22,7 +22,8 @@ from torch import distributions as D
 from course.loop import LoopConfig
 from course.sac import SACConfig, SquashedGaussianActor, train_sac
 from grader.checks import Hint
-from grader.suites.nb06_ddpg.batches import HIDDEN, majority_learns
+from grader.suites.common import majority_learns
+from grader.suites.nb06_ddpg.batches import HIDDEN
 
 
 class PolicyCase(NamedTuple):

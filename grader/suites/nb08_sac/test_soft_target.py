@@ -13,8 +13,9 @@ from course.loop import LoopConfig
 from course.replay import Batch
 from course.sac import SACConfig, train_sac
 from grader.checks import Hint, check
+from grader.suites.common import HALFCHEETAH_RANDOM_RETURN, majority_learns
 from grader.suites.nb06_ddpg.batches import (CHEETAH, PENDULUM, Recorder, action_space, as_finite, as_target,
-                                             assert_close, check_follows_target_critic, majority_learns,
+                                             assert_close, check_follows_target_critic,
                                              real_batch, twin_critic, with_terminations)
 from grader.suites.nb08_sac.cases import policy_case, require_pendulum_learning, squash_reference
 from grader.testnets import Twin
@@ -172,9 +173,6 @@ def test_sac_learns_pendulum(submission, reference):
     require_pendulum_learning(reference, 8_000, target=submission.soft_target)
 
 
-RANDOM_RETURN = -300.0  # about the worst of uniformly random actions over 1000 HalfCheetah steps (nb07's extended check)
-
-
 @check(exercise="soft_target", points=3, visibility="hidden", timeout=400, after_others=True, tier="extended",
        message="[extended tier] Inside the course's SAC on HalfCheetah-v5 (default networks, tau = 0.005, the "
                "reference sampler, actor loss, temperature loss and soft update), your target should beat a random "
@@ -185,7 +183,8 @@ def test_sac_learns_halfcheetah(submission, reference):
     one-episode evaluations every 2k steps -8, -194, 16, -12, 123, 54, 85, 479, so random + 600 = 300 came at 16k.
     Seeds 1 and 2 were not measured; the check gives every seed 30k steps for that reason."""
     def train(seed):
-        loop = LoopConfig(total_steps=30_000, stop_at=RANDOM_RETURN + 600, eval_every=2_000, eval_episodes=1)
+        loop = LoopConfig(total_steps=30_000, stop_at=HALFCHEETAH_RANDOM_RETURN + 600, eval_every=2_000,
+                          eval_episodes=1)
         return train_sac(CHEETAH, sample=reference.squashed_gaussian_sample, target=submission.soft_target,
                          actor_loss=reference.sac_actor_loss, temperature_loss=reference.temperature_loss,
                          soft_update=reference.soft_update, config=SACConfig(hidden=(128, 128), tau=0.005),

@@ -21,8 +21,7 @@ from course.envs import spaces
 from course.onpolicy import A2CAgent, A2CConfig, train_a2c
 from course.rollout import EnvState, Rollout, RolloutBuffer, collect, make_vector_env
 from grader.checks import Hint
-from grader.suites.common import as_loss  # noqa: F401  (the suite's tests import it from here)
-from grader.suites.nb06_ddpg.batches import majority_learns
+from grader.suites.common import as_loss, majority_learns  # noqa: F401  (as_loss: the tests import it from here)
 
 CARTPOLE, PENDULUM = "CartPole-v1", "Pendulum-v1"
 TIME_LIMIT = {CARTPOLE: 23, PENDULUM: 15}  # short: truncations inside every rollout

@@ -23,8 +23,7 @@ from course.onpolicy import A2CAgent, A2CConfig
 from course.ppo import PPOConfig, train_ppo
 from course.rollout import EnvState, RolloutBuffer, collect, make_vector_env
 from grader.checks import Hint
-from grader.suites.common import as_loss  # noqa: F401  (the suite's tests import it from here)
-from grader.suites.nb06_ddpg.batches import majority_learns
+from grader.suites.common import as_loss, majority_learns  # noqa: F401  (as_loss: the tests import it from here)
 
 CARTPOLE, PENDULUM, HALFCHEETAH = "CartPole-v1", "Pendulum-v1", "HalfCheetah-v5"
 EPS = 0.2
