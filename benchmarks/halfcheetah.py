@@ -61,17 +61,18 @@ def run(algo: str, steps: int, seed: int):
                      soft_update=nb06_ddpg.soft_update, config=config, loop=loop, seed=seed, show_progress=False)
 
 
-PPO_HALFCHEETAH = dict(n_envs=1, n_steps=2048, n_epochs=10, batch_size=64, gamma=0.99, gae_lambda=0.95, lr=3e-4,
-                       anneal=False)  # notebook 10's full-mode cell; SB3's PPO defaults
 FINAL_EPISODES = 10
 
 
-def ppo(steps: int, seed: int, sb3: bool) -> None:
+def ppo(steps: int, seed: int, sb3: bool) -> tuple[float, float | None]:
+    """One seed of the course's PPO (and SB3's with ``sb3``): their final 10-episode returns."""
+    from dataclasses import replace
+
     from course.loop import eval_seed, evaluate
-    from course.ppo import PPOConfig, train_ppo
+    from course.ppo import MUJOCO, train_ppo
     from solutions import nb10_ppo
 
-    config = PPOConfig(**PPO_HALFCHEETAH, total_steps=steps, eval_every=50_000, eval_episodes=3)
+    config = replace(MUJOCO, total_steps=steps, eval_every=50_000, eval_episodes=3)  # notebook 10's full-mode cell
     r = train_ppo("HalfCheetah-v5", ratio=nb10_ppo.probability_ratio, surrogate=nb10_ppo.clipped_surrogate_loss,
                   diagnostics=nb10_ppo.ppo_diagnostics, config=config, seed=seed, show_progress=False)
     final = evaluate(r.agent.policy, "HalfCheetah-v5", FINAL_EPISODES, seed=eval_seed(seed) + 1)
@@ -79,19 +80,21 @@ def ppo(steps: int, seed: int, sb3: bool) -> None:
           f"{r.eval_steps.tolist()}; final ({FINAL_EPISODES} episodes) {final:.1f}; {steps / r.train_seconds:.0f} "
           f"steps/s of training ({r.update_seconds / r.train_seconds:.0%} of it inside updates)", flush=True)
     if not sb3:
-        return
+        return final, None
     import numpy as np
     from stable_baselines3 import PPO
 
-    model = PPO("MlpPolicy", "HalfCheetah-v5", n_steps=2048, batch_size=64, n_epochs=10, gamma=0.99, gae_lambda=0.95,
-                learning_rate=3e-4, seed=seed, device="cpu", verbose=0)
+    model = PPO("MlpPolicy", "HalfCheetah-v5", n_steps=MUJOCO.n_steps, batch_size=MUJOCO.batch_size,
+                n_epochs=MUJOCO.n_epochs, gamma=MUJOCO.gamma, gae_lambda=MUJOCO.gae_lambda, learning_rate=MUJOCO.lr,
+                seed=seed, device="cpu", verbose=0)
     start = time.perf_counter()
     model.learn(steps)
     seconds = time.perf_counter() - start
     theirs = evaluate(lambda obs: model.predict(np.asarray(obs), deterministic=True)[0], "HalfCheetah-v5",
                       FINAL_EPISODES, seed=eval_seed(seed) + 1)
     print(f"   SB3 PPO seed {seed}: final ({FINAL_EPISODES} episodes) {theirs:.1f}; {steps / seconds:.0f} steps/s of "
-          f"training; course / SB3 steps per second = {steps / r.train_seconds / (steps / seconds):.2f}")
+          f"training; course / SB3 steps per second = {steps / r.train_seconds / (steps / seconds):.2f}", flush=True)
+    return final, theirs
 
 
 def sb3_sac_steps_per_second(learn_steps: int, seed: int = 0) -> float:
@@ -123,8 +126,9 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     if args.algo == "ppo":
-        for seed in args.seeds:
-            ppo(args.steps or 200_000, seed, args.sb3)
+        finals = [ppo(args.steps or 200_000, seed, args.sb3) for seed in args.seeds]
+        print(f"ppo: median final return over seeds {args.seeds}: course {statistics.median(f[0] for f in finals):.1f}"
+              + (f", SB3 {statistics.median(f[1] for f in finals):.1f}" if args.sb3 else ""))
         return
     args.steps = args.steps or 100_000
 

@@ -72,6 +72,12 @@ class PPOConfig:
     stop_at: float | None = None  # stop once a mean evaluation return reaches this value
 
 
+# SB3's PPO defaults, the usual starting point on MuJoCo tasks: one worker of 2048 steps, M = 10 epochs of
+# minibatches of 64, gamma 0.99, lambda 0.95, Adam at a constant 3e-4 (SB3 ppo.py; Schulman et al. 2017,
+# Table 3). Notebook 10's HalfCheetah run, the grader's extended check and benchmarks/halfcheetah.py use it.
+MUJOCO = PPOConfig(n_envs=1, n_steps=2048, n_epochs=10, batch_size=64, gamma=0.99, gae_lambda=0.95, lr=3e-4,
+                   anneal=False)
+
 class PPOAgent(A2CAgent):
     """PPO-CLIP from the student's ``ratio``, ``surrogate`` and (optional) ``diagnostics``; an
     :class:`~course.onpolicy.OnPolicyAgent`. Acting, the networks and evaluation are A2CAgent's."""
