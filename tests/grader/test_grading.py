@@ -213,6 +213,17 @@ def test_a_learning_check_waits_for_the_other_checks(tmp_path):
     assert any(c.status == "failed" and "discount" in c.feedback.lower() for c in ex.checks if c is not learning)
 
 
+@pytest.mark.parametrize("suite, check_name", [("nb07_td3", "test_td3_learns_halfcheetah"),
+                                               ("nb08_sac", "test_sac_learns_halfcheetah"),
+                                               ("nb10_ppo", "test_ppo_learns_halfcheetah")])
+def test_each_halfcheetah_learning_check_is_extended_tier_only(suite, check_name):
+    from grader.registry import load_suite as load
+
+    standard, extended = load(suite, extended=False), load(suite, extended=True)
+    assert {c.name for c in extended.checks} - {c.name for c in standard.checks} == {check_name}
+    assert extended.total_points > standard.total_points
+
+
 def test_the_extended_tier_is_graded_only_when_asked_for(tmp_path):
     from grader.registry import load_suite as load
 
