@@ -22,7 +22,8 @@ the course's DQN keeps its own 20k (SB3's zoo budget is 50k), its target being
 the time to 475 only.
 
 ``--config key=value ...`` overrides the course's DQNConfig / TD3Config fields
-(``--config hidden=64,64 gamma=0.98``), for trying settings side by side.
+(``--config hidden=64,64 gamma=0.98``), for trying settings side by side; for TD3 and SAC a key
+naming a LoopConfig field (``batch_size=256 learning_starts=100``) goes to the replay loop.
 
 The course's A2C keeps its own budget (100k steps, 16 workers x 8 steps); SB3's A2C runs the zoo's 500k
 (``--sb3-steps`` shortens it). Target (issue 10): the course A2C reaches 475 in <= 1/3 of SB3's training
@@ -46,7 +47,7 @@ import argparse
 import math
 import statistics
 import sys
-from dataclasses import replace
+from dataclasses import fields, replace
 from pathlib import Path
 
 import torch
@@ -76,8 +77,17 @@ def course_dqn(seed: int, overrides: dict, threshold: float = 475.0) -> RunResul
     return _as_result("CartPole-v1", seed, r, threshold)
 
 
+def _loop_and_rest(overrides: dict, total_steps: int) -> tuple[LoopConfig, dict]:
+    """The replay loop's configuration for an off-policy run (SB3's budget, the shared evaluation
+    protocol, and any override naming a LoopConfig field), and the overrides left for the agent's config."""
+    loop_fields = {f.name for f in fields(LoopConfig)}
+    loop = replace(LoopConfig(), total_steps=total_steps, **EVAL,
+                   **{k: v for k, v in overrides.items() if k in loop_fields})
+    return loop, {k: v for k, v in overrides.items() if k not in loop_fields}
+
+
 def course_td3(seed: int, overrides: dict, threshold: float = -200.0) -> RunResult:
-    loop = replace(LoopConfig(), total_steps=ZOO_TD3_PENDULUM["n_timesteps"], **EVAL)
+    loop, overrides = _loop_and_rest(overrides, ZOO_TD3_PENDULUM["n_timesteps"])
     r = train_td3("Pendulum-v1", target=nb07_td3.td3_target, critic_loss=nb07_td3.twin_critic_loss,
                   delay_rule=nb07_td3.update_actor_now, actor_loss=nb06_ddpg.ddpg_actor_loss,
                   soft_update=nb06_ddpg.soft_update, config=replace(TD3Config(), **overrides), loop=loop,
@@ -105,7 +115,7 @@ ZOO_SAC_PENDULUM = {"n_timesteps": 20_000, "policy": "MlpPolicy", "learning_rate
 
 
 def course_sac(seed: int, overrides: dict, threshold: float = -200.0) -> RunResult:
-    loop = replace(LoopConfig(), total_steps=ZOO_SAC_PENDULUM["n_timesteps"], **EVAL)
+    loop, overrides = _loop_and_rest(overrides, ZOO_SAC_PENDULUM["n_timesteps"])
     r = train_sac("Pendulum-v1", sample=nb08_sac.squashed_gaussian_sample, target=nb08_sac.soft_target,
                   actor_loss=nb08_sac.sac_actor_loss, temperature_loss=nb08_sac.temperature_loss,
                   soft_update=nb06_ddpg.soft_update, config=replace(SACConfig(), **overrides), loop=loop,
@@ -159,7 +169,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--threads", type=int, default=1, help="torch.set_num_threads for both")
     parser.add_argument("--config", nargs="*", default=[], metavar="KEY=VALUE",
-                        help="override fields of the course's DQNConfig / TD3Config / SACConfig")
+                        help="override fields of the course's DQNConfig / TD3Config / SACConfig (or LoopConfig: td3, sac)")
     parser.add_argument("--only", choices=["course", "sb3"], help="run one side only")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
