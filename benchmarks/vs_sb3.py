@@ -16,6 +16,8 @@ evaluation episodes on a separately seeded environment, evaluation time is kept
 off the training clock, and the whole budget is trained (no early stop), so
 "final" is the evaluation after the last update; "final (100)" is one more
 evaluation after training, 100 episodes from the same start states for both.
+The start states change with the seed (some seeds' are harder for every policy), so
+the last line pairs the two sides seed by seed: final (100), course minus SB3.
 The course's TD3 trains for SB3's budget (20k steps) here, not for its own
 default (``LoopConfig.total_steps``), so that final returns compare like with like;
 the course's DQN keeps its own 20k (SB3's zoo budget is 50k), its target being
@@ -24,6 +26,9 @@ the time to 475 only.
 ``--config key=value ...`` overrides the course's DQNConfig / TD3Config fields
 (``--config hidden=64,64 gamma=0.98``), for trying settings side by side; for TD3 and SAC a key
 naming a LoopConfig field (``batch_size=256 learning_starts=100``) goes to the replay loop.
+To time the threshold alone, shorten both budgets: ``--config total_steps=7000 --sb3-steps 7000``
+(neither SAC nor TD3 schedules anything on the budget, so the run up to the threshold is unchanged;
+the final returns are then not the target's).
 
 The course's A2C keeps its own budget (100k steps, 16 workers x 8 steps); SB3's A2C runs the zoo's 500k
 (``--sb3-steps`` shortens it). Target (issue 10): the course A2C reaches 475 in <= 1/3 of SB3's training
@@ -81,8 +86,8 @@ def _loop_and_rest(overrides: dict, total_steps: int) -> tuple[LoopConfig, dict]
     """The replay loop's configuration for an off-policy run (SB3's budget, the shared evaluation
     protocol, and any override naming a LoopConfig field), and the overrides left for the agent's config."""
     loop_fields = {f.name for f in fields(LoopConfig)}
-    loop = replace(LoopConfig(), total_steps=total_steps, **EVAL,
-                   **{k: v for k, v in overrides.items() if k in loop_fields})
+    loop = replace(LoopConfig(), **{"total_steps": total_steps, **EVAL,
+                                    **{k: v for k, v in overrides.items() if k in loop_fields}})
     return loop, {k: v for k, v in overrides.items() if k not in loop_fields}
 
 
@@ -165,11 +170,13 @@ def _median_seconds(results: list[RunResult]) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("algo", choices=["dqn", "td3", "a2c", "ppo", "sac"])
-    parser.add_argument("--sb3-steps", type=int, default=None, help="a2c only: SB3's budget (default: the zoo's)")
+    parser.add_argument("--sb3-steps", type=int, default=None,
+                        help="a2c, td3, sac: SB3's budget (default: the zoo's)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--threads", type=int, default=1, help="torch.set_num_threads for both")
     parser.add_argument("--config", nargs="*", default=[], metavar="KEY=VALUE",
-                        help="override fields of the course's DQNConfig / TD3Config / SACConfig (or LoopConfig: td3, sac)")
+                        help="override fields of the course's DQNConfig / TD3Config / SACConfig "
+                             "(or, for td3 and sac, LoopConfig)")
     parser.add_argument("--only", choices=["course", "sb3"], help="run one side only")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
@@ -177,7 +184,7 @@ def main() -> None:
     ours, theirs = {"dqn": (course_dqn, sb3_dqn_cartpole), "td3": (course_td3, sb3_td3_pendulum),
                     "a2c": (course_a2c, sb3_a2c_cartpole), "ppo": (course_ppo, sb3_ppo_cartpole),
                     "sac": (course_sac, sb3_sac_pendulum)}[args.algo]
-    sb3_kwargs = {"total_steps": args.sb3_steps} if args.algo == "a2c" and args.sb3_steps else {}
+    sb3_kwargs = {"total_steps": args.sb3_steps} if args.algo in ("a2c", "td3", "sac") and args.sb3_steps else {}
     sides = (("course", lambda seed: ours(seed, overrides)),
              ("sb3", lambda seed: theirs(seed, threads=args.threads, **sb3_kwargs)))
 
@@ -203,6 +210,13 @@ def main() -> None:
               f"{statistics.mean(r.final_return_100 for r in rs):.1f}")
     if len(results) == 2 and math.isfinite(med["sb3"]) and med["sb3"] > 0:
         print(f"ratio course / sb3 (time to threshold): {med['course'] / med['sb3']:.2f}")
+    if len(results) == 2:
+        # a seed's final (100) episodes start from the same states for both sides, so the per-seed
+        # difference compares the policies on equal terms; between seeds, the start states differ
+        diffs = [c.final_return_100 - s.final_return_100 for c, s in zip(results["course"], results["sb3"])]
+        print("final (100), course - sb3, per seed: " + ", ".join(f"{d:+.1f}" for d in diffs)
+              + f"; median {statistics.median(diffs):+.1f}, course level or ahead on "
+              f"{sum(d >= 0 for d in diffs)} of {len(diffs)}")
 
 
 if __name__ == "__main__":
