@@ -209,7 +209,7 @@ def main() -> None:
               f"{statistics.median(r.final_return_100 for r in rs):.1f}, mean final (100) "
               f"{statistics.mean(r.final_return_100 for r in rs):.1f}")
     if len(results) == 2 and math.isfinite(med["sb3"]) and med["sb3"] > 0:
-        print(f"ratio course / sb3 (time to threshold): {med['course'] / med['sb3']:.2f}")
+        print(f"ratio course / sb3 (time to threshold): {med['course'] / med['sb3']:.3f}")
     if len(results) == 2:
         # a seed's final (100) episodes start from the same states for both sides, so the per-seed
         # difference compares the policies on equal terms; between seeds, the start states differ
