@@ -39,7 +39,10 @@ The course's PPO (``PPOConfig()``, RL-Zoo's CartPole settings) and SB3's PPO wit
 better final return.
 
 The course's SAC trains for SB3's budget (20k steps), like TD3. Target (issue 12): the course SAC reaches -200
-in <= 1/5 of SB3's training time, with an equal or better final return.
+in <= 1/5 of SB3's training time, with an equal or better final return. ``--sb3-units`` runs the course's SAC
+with SB3's two unit conventions (critics and target entropy on actions scaled to [-1, 1]; the course's are the
+environment's units); with SB3's settings as well, ``--sb3-units --config hidden=256,256 batch_size=256
+learning_starts=100 tau=0.005``, it is SB3's algorithm in the course's code.
 
 Targets (issue 3 and 4): the course DQN reaches 475 in <= 1/3 of SB3's training
 time; the course TD3 reaches -200 in <= 1/5 of SB3's, with an equal or better
@@ -64,12 +67,13 @@ from sb3_runs import (FINAL_EPISODES, FINAL_SEED_OFFSET, ZOO_TD3_PENDULUM, RunRe
                       sb3_a2c_cartpole, sb3_dqn_cartpole, sb3_ppo_cartpole, sb3_td3_pendulum)
 
 from course.dqn import DQNConfig, train_dqn  # noqa: E402
-from course.loop import LoopConfig, evaluate  # noqa: E402
+from course.envs import spaces  # noqa: E402
+from course.loop import LoopConfig, evaluate, run_off_policy  # noqa: E402
 from course.loop import RunResult as CourseRun  # noqa: E402
 from course.offpolicy import TD3Config, train_td3  # noqa: E402
 from course.onpolicy import A2CConfig, train_a2c  # noqa: E402
 from course.ppo import PPOConfig, train_ppo  # noqa: E402
-from course.sac import SACConfig, train_sac  # noqa: E402
+from course.sac import SACAgent, SACConfig  # noqa: E402
 from solutions import nb03_dqn, nb06_ddpg, nb07_td3, nb08_sac, nb09_a2c_gae, nb10_ppo  # noqa: E402
 
 EVAL = dict(eval_every=1_000, eval_episodes=10)
@@ -119,13 +123,42 @@ def course_ppo(seed: int, overrides: dict, threshold: float = 475.0) -> RunResul
 ZOO_SAC_PENDULUM = {"n_timesteps": 20_000, "policy": "MlpPolicy", "learning_rate": 1e-3}
 
 
-def course_sac(seed: int, overrides: dict, threshold: float = -200.0) -> RunResult:
+class _UnitActionCritic(torch.nn.Module):
+    """A twin critic that sees actions rescaled from the box to [-1, 1], as SB3's critics do (SB3 stores
+    and learns on the squashed action before it is scaled to the box); the parameters are the wrapped
+    critic's, so its optimizer and the soft update are unchanged."""
+
+    def __init__(self, critic: torch.nn.Module, center: torch.Tensor, half_width: torch.Tensor):
+        super().__init__()
+        self.inner = critic
+        self.register_buffer("center", center)
+        self.register_buffer("half_width", half_width)
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.inner(obs, (action - self.center) / self.half_width)
+
+
+def course_sac(seed: int, overrides: dict, threshold: float = -200.0, sb3_units: bool = False) -> RunResult:
+    """``sb3_units``: the course's SAC with SB3's two unit conventions, which its own (environment units,
+    as notebook 08 teaches) differ from: the critics see actions in [-1, 1], and the target entropy -dim(A)
+    is meant for [-1, 1] actions, i.e. -dim(A) + sum_j log half_width_j for the environment's actions."""
+    env_id = "Pendulum-v1"
     loop, overrides = _loop_and_rest(overrides, ZOO_SAC_PENDULUM["n_timesteps"])
-    r = train_sac("Pendulum-v1", sample=nb08_sac.squashed_gaussian_sample, target=nb08_sac.soft_target,
-                  actor_loss=nb08_sac.sac_actor_loss, temperature_loss=nb08_sac.temperature_loss,
-                  soft_update=nb06_ddpg.soft_update, config=replace(SACConfig(), **overrides), loop=loop,
-                  seed=seed, show_progress=False)
-    return _as_result("Pendulum-v1", seed, r, threshold)
+    observation_space, action_space = spaces(env_id)
+    config = replace(SACConfig(), **overrides)
+    center = torch.as_tensor((action_space.high + action_space.low) / 2, dtype=torch.float32)
+    half_width = torch.as_tensor((action_space.high - action_space.low) / 2, dtype=torch.float32)
+    if sb3_units:
+        config = replace(config, target_entropy=float(-action_space.shape[0] + torch.log(half_width).sum()))
+    agent = SACAgent(observation_space, action_space, sample=nb08_sac.squashed_gaussian_sample,
+                     target=nb08_sac.soft_target, actor_loss=nb08_sac.sac_actor_loss,
+                     temperature_loss=nb08_sac.temperature_loss, soft_update=nb06_ddpg.soft_update,
+                     config=config, seed=seed)
+    if sb3_units:
+        agent.critic = _UnitActionCritic(agent.critic, center, half_width)
+        agent.critic_target = _UnitActionCritic(agent.critic_target, center, half_width)
+    r = run_off_policy(env_id, agent, loop, seed=seed, show_progress=False)
+    return _as_result(env_id, seed, r, threshold)
 
 
 def sb3_sac_pendulum(seed: int, total_steps: int = 20_000, eval_every: int = 1_000, eval_episodes: int = 10,
@@ -178,6 +211,9 @@ def main() -> None:
                         help="override fields of the course's DQNConfig / TD3Config / SACConfig "
                              "(or, for td3 and sac, LoopConfig)")
     parser.add_argument("--only", choices=["course", "sb3"], help="run one side only")
+    parser.add_argument("--sb3-units", action="store_true",
+                        help="sac: the course's SAC with SB3's unit conventions (critic and target entropy "
+                             "on actions in [-1, 1]; see course_sac)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     overrides = dict(map(_override, args.config))
@@ -185,7 +221,10 @@ def main() -> None:
                     "a2c": (course_a2c, sb3_a2c_cartpole), "ppo": (course_ppo, sb3_ppo_cartpole),
                     "sac": (course_sac, sb3_sac_pendulum)}[args.algo]
     sb3_kwargs = {"total_steps": args.sb3_steps} if args.algo in ("a2c", "td3", "sac") and args.sb3_steps else {}
-    sides = (("course", lambda seed: ours(seed, overrides)),
+    course_kwargs = {"sb3_units": True} if args.sb3_units else {}
+    if args.sb3_units and args.algo != "sac":
+        parser.error("--sb3-units is for sac")
+    sides = (("course", lambda seed: ours(seed, overrides, **course_kwargs)),
              ("sb3", lambda seed: theirs(seed, threads=args.threads, **sb3_kwargs)))
 
     results: dict[str, list[RunResult]] = {"course": [], "sb3": []}
