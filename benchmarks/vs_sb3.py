@@ -149,6 +149,8 @@ def course_sac(seed: int, overrides: dict, threshold: float = -200.0, sb3_units:
     center = torch.as_tensor((action_space.high + action_space.low) / 2, dtype=torch.float32)
     half_width = torch.as_tensor((action_space.high - action_space.low) / 2, dtype=torch.float32)
     if sb3_units:
+        if "target_entropy" in overrides:
+            raise ValueError("--sb3-units sets the target entropy; leave target_entropy out of --config")
         config = replace(config, target_entropy=float(-action_space.shape[0] + torch.log(half_width).sum()))
     agent = SACAgent(observation_space, action_space, sample=nb08_sac.squashed_gaussian_sample,
                      target=nb08_sac.soft_target, actor_loss=nb08_sac.sac_actor_loss,
