@@ -35,6 +35,11 @@ TIME_SCALE_ENV_VAR = "GRADER_TIME_SCALE"
 EXTENDED_ENV_VAR = "GRADER_EXTENDED"
 
 
+def title(check_name: str) -> str:
+    """How a report names a check: ``test_hand_computed`` -> ``hand computed``."""
+    return check_name.removeprefix("test_").replace("_", " ")
+
+
 def extended_tier() -> bool:
     """Whether the extended tier is graded too (``GRADER_EXTENDED=1``, ``grader check --extended``)."""
     return os.environ.get(EXTENDED_ENV_VAR, "").strip().lower() in ("1", "true", "yes")

@@ -26,14 +26,11 @@ import time
 from pathlib import Path
 
 from grader.batch import Item, default_jobs, discover, grade_batch, student_of
+from grader.checks import title as _title
 from grader.registry import Suite, suite_for_notebook
 from grader.runner import SubmissionReport, unreadable_report
 
 VISIBILITY = {"public": "visible", "hidden": "after_published"}
-
-
-def _title(check_name: str) -> str:
-    return check_name.removeprefix("test_").replace("_", " ")
 
 
 def results(report: SubmissionReport, elapsed_s: float, notes: list[str]) -> dict:
@@ -49,7 +46,9 @@ def results(report: SubmissionReport, elapsed_s: float, notes: list[str]) -> dic
     if report.error:
         lines.append(f"not graded: {Path(report.path).name}: {report.error.split(': ', 1)[-1]}")
     else:
-        lines += [f"  {ex.name}: {ex.points:g} / {ex.possible:g}  ({ex.summary})" for ex in report.exercises]
+        for ex in report.exercises:
+            lines.append(f"  {ex.name}: {ex.points:g} / {ex.possible:g}  ({ex.summary})")
+            lines += [f"    {ln}" for ln in ex.output.splitlines()]
     return {"score": report.points, "execution_time": round(elapsed_s), "output": "\n".join(lines), "tests": tests}
 
 

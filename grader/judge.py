@@ -75,6 +75,9 @@ def main() -> None:
         pytest.main(pytest_args(job.suite_path), plugins=[plugin])
     finally:
         student.stop()
+        printed = student.printed.record()
+        if printed is not None:  # what the student's code printed during the checks (grader.printed)
+            emit({"output": printed})
         records.close()
     os._exit(0)  # do not wait for anything a check left running
 

@@ -9,9 +9,12 @@ check definitions, hidden ones included, are what ``grader check`` runs.
 
 from __future__ import annotations
 
+import builtins
 import contextlib
 import io
 import sys
+
+from grader.printed import KEEP_BYTES, CappedPrint, describe
 
 from grader.registry import Suite, load_suite, suite_keys
 
@@ -52,8 +55,18 @@ def check(exercise: str, namespace: dict | None = None) -> CheckReport:
         return CheckReport(exercise, [f"{exercise}: not defined yet -- run its cell first"], 0, 0)
     records: list[dict] = []
     plugin = GraderPlugin(exercise, namespace, records.append, public_only=True)
-    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-        pytest.main(pytest_args(str(suite.path)) + ["-s"], plugins=[plugin])
+    printed: list[str] = []  # what the student's function prints: the first KEEP_BYTES, then only counted
+    capped = CappedPrint(KEEP_BYTES, sink=printed.append)
+    real_print, builtins.print = builtins.print, capped
+    try:
+        with contextlib.redirect_stdout(_Discard()), contextlib.redirect_stderr(_Discard()):
+            pytest.main(pytest_args(str(suite.path)) + ["-s"], plugins=[plugin])
+    finally:
+        builtins.print = real_print
+    output = []
+    if capped.formatted or capped.skipped:
+        output = ["  " + ln for ln in describe({"bytes": capped.formatted, "hidden_bytes": 0, "skipped_prints": capped.skipped,
+                           "shown": [["the public checks", "".join(printed)[:KEEP_BYTES]]]})]
     specs = {c.name: c.spec for c in suite.checks_for(exercise)}
     by_name: dict[str, str] = {}
     detail: dict[str, str] = {}
@@ -79,7 +92,17 @@ def check(exercise: str, namespace: dict | None = None) -> CheckReport:
         head += " (the grader also runs hidden checks on more cases)"
     else:
         lines += _doctor_hint([detail[n] for n, st in by_name.items() if st != "passed"])
-    return CheckReport(exercise, [head, *lines], passed, len(by_name))
+    return CheckReport(exercise, [head, *lines, *output], passed, len(by_name))
+
+
+class _Discard(io.TextIOBase):
+    """A stream that takes everything and keeps nothing (pytest's own output, direct writes)."""
+
+    def writable(self) -> bool:
+        return True
+
+    def write(self, text: str) -> int:
+        return len(text)
 
 
 def _doctor_hint(details: list[str]) -> list[str]:

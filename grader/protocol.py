@@ -12,7 +12,8 @@ Three processes grade one exercise:
 Grader -> judge: one JSON :class:`Job` on the judge's stdin. Judge -> grader: JSON lines on the
 judge's stdout (the judge moves pytest's own output to a log file first): an event
 ``{"event": "loaded" | "load_error" | "sandbox_error", "detail"}``, then one record per check,
-``{"check", "status", "detail", "hint"}``. The student process has neither pipe.
+``{"check", "status", "detail", "hint"}``, and last, if the student's code printed during the checks,
+``{"output": ...}`` (see :mod:`grader.printed`). The student process has neither pipe.
 
 Time. A check's ``timeout`` is CPU time of the student's code in that check, counted by the
 judge; ``BACKSTOP_FACTOR`` times it, in wall-clock seconds, is a backstop that load never
@@ -79,6 +80,19 @@ def clip(text: str) -> str:
 
 def text(value) -> str:
     return value[:DETAIL_CHARS] if isinstance(value, str) else ""
+
+
+def parse_output(raw: bytes) -> dict | None:
+    """The judge's record of what the student's code printed, validated (None if there is none)."""
+    from grader.printed import parse_record
+
+    for line in raw[:MAX_RESULT_BYTES].decode("utf-8", "replace").splitlines()[-MAX_RECORDS:]:
+        if line.startswith('{"output"'):
+            try:
+                return parse_record(json.loads(line).get("output"))
+            except (json.JSONDecodeError, AttributeError):
+                return None
+    return None
 
 
 def parse_records(raw: bytes, check_names: set[str]) -> tuple[dict | None, list[dict]]:

@@ -17,7 +17,7 @@ from collections.abc import Callable
 import pytest
 
 from grader import protocol
-from grader.checks import CheckSpec, Hint, time_scale
+from grader.checks import CheckSpec, Hint, time_scale, title
 
 # Where the plugin puts what the suites' fixtures hand out: the functions under test, the solutions.
 SUBMISSION_KEY = pytest.StashKey[object]()
@@ -101,7 +101,7 @@ class GraderPlugin:
             return (yield)
         budget = spec_of(item).timeout * time_scale()
         backstop = budget * protocol.BACKSTOP_FACTOR
-        self.student.begin_check(budget)
+        self.student.begin_check(budget, title(item.function.__name__), spec_of(item).visibility == "public")
         self.deadline = time.monotonic() + backstop
 
         def on_alarm(signum, frame):
@@ -116,6 +116,8 @@ class GraderPlugin:
             signal.setitimer(signal.ITIMER_REAL, 0)
             signal.signal(signal.SIGALRM, previous)
             self.deadline = float("inf")
+            self.student.drain_output()
+            self.student.printed.end()
 
     @pytest.hookimpl(wrapper=True)
     def pytest_runtest_makereport(self, item: pytest.Item, call: pytest.CallInfo):

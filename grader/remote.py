@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from grader import wire
+from grader.printed import Printed, drain
 from grader.wire import torch_if_loaded
 from grader.protocol import DETAIL_CHARS, CheckTimeout, StudentError
 from grader.reaper import kill_tree, uid_for_judge
@@ -57,6 +58,8 @@ class StudentProcess:
         self.budget_start = 0.0
         self.check_budget = float("inf")
         self._cpu_read_at = 0.0
+        self.printed = Printed()  # what the student's code printed, over restarts (grader.printed)
+        self.out: int | None = None  # the read end of its stdout and stderr
 
     # ----------------------------------------------------------------- life cycle
     def start(self) -> dict:
@@ -81,20 +84,28 @@ class StudentProcess:
                 fcntl.fcntl(fd, F_SETPIPE_SZ, 1 << 20)
             except OSError:
                 pass
-        log = open(Path(workdir) / "student.log", "wb")
+        # Its stdout and stderr: a pipe this side drains as it waits (grader.printed), never a file the
+        # student process could replace or fill.
+        out_r, out_w = os.pipe()
+        try:
+            fcntl.fcntl(out_w, F_SETPIPE_SZ, 1 << 20)
+        except OSError:
+            pass
+        os.set_blocking(out_r, False)
         env = _student_env(workdir)
         try:
             if fork:
-                self.proc = _fork_student(workdir, env, log.fileno(), req_r, ans_w)
+                self.proc = _fork_student(workdir, env, out_w, req_r, ans_w)
             else:
                 self.proc = subprocess.Popen(
                     [sys.executable, "-m", "grader.student", str(req_r), str(ans_w)], stdin=subprocess.DEVNULL,
-                    stdout=log, stderr=log, cwd=workdir, env=env, start_new_session=True, pass_fds=(req_r, ans_w))
+                    stdout=out_w, stderr=out_w, cwd=workdir, env=env, start_new_session=True,
+                    pass_fds=(req_r, ans_w))
         finally:
-            log.close()
+            os.close(out_w)
             os.close(req_r)
             os.close(ans_w)
-        self.req, self.ans = req_w, ans_r
+        self.req, self.ans, self.out = req_w, ans_r, out_r
         wire.write_frame(self.req, {**self.job, "workdir": workdir})
 
     def wait_started(self) -> dict:
@@ -128,13 +139,14 @@ class StudentProcess:
         """Kill the student process and every process it started; remove its files."""
         if self.proc is None:
             return
-        for fd in (getattr(self, "req", None), getattr(self, "ans", None)):
+        self.drain_output()
+        for fd in (getattr(self, "req", None), getattr(self, "ans", None), self.out):
             if fd is not None:
                 try:
                     os.close(fd)
                 except OSError:
                     pass
-        self.req = self.ans = None
+        self.req = self.ans = self.out = None
         kill_tree(self.proc, self.job["uid"])
         self.proc = None
         shutil.rmtree(self.workdir, ignore_errors=True)
@@ -149,10 +161,20 @@ class StudentProcess:
         except (OSError, IndexError, ValueError):
             return 0.0
 
-    def begin_check(self, cpu_budget_s: float) -> None:
+    def begin_check(self, cpu_budget_s: float, title: str = "", public: bool = False) -> None:
+        """A check starts: its CPU budget, and whether what the student's code prints in it may be
+        shown (only in a public check: a hidden check's inputs stay hidden)."""
+        self.drain_output()
+        self.printed.begin(title, public)
         self.check_budget = cpu_budget_s
         self.budget_start = self.cpu_time() if self.alive() else 0.0
         self._cpu_read_at = time.monotonic()
+
+    def drain_output(self) -> None:
+        """Take what the student process has printed so far (its writes never wait for long)."""
+        if self.out is not None and not drain(self.out, self.printed):
+            os.close(self.out)  # end of file: it and all it forked are gone
+            self.out = None
 
     # ----------------------------------------------------------------- calls
     def _read(self, deadline_cpu: float, wall_s: float) -> tuple[dict, bytes]:
@@ -160,17 +182,25 @@ class StudentProcess:
         stays within ``deadline_cpu`` and the wall time within ``wall_s``. The CPU time is read from
         /proc only while the answer is late (50 ms), so a quick call costs no /proc read."""
         start_wall = time.monotonic()
+        checked = [start_wall]  # when the CPU time was last read
 
         def wait() -> None:
             while True:
-                ready, _, _ = select.select([self.ans], [], [], 0.05)
-                if ready:
+                watched = [self.ans] if self.out is None else [self.ans, self.out]
+                ready, _, _ = select.select(watched, [], [], 0.05)
+                if self.out is not None and self.out in ready:
+                    self.drain_output()
+                if self.ans in ready:
                     return
                 if self.proc.poll() is not None:
                     return  # the read sees EOF
+                now = time.monotonic()
+                if ready and now - checked[0] < 0.05:
+                    continue  # output is flowing: read the CPU time at most every 50 ms
+                checked[0] = now
                 if self.cpu_time() - self.budget_start > deadline_cpu:
                     raise CheckTimeout(f"your code used more than {deadline_cpu:g} s of CPU time")
-                if time.monotonic() - start_wall > wall_s:
+                if now - start_wall > wall_s:
                     raise CheckTimeout(f"no answer after {wall_s:g} s of wall time (the backstop)")
 
         return wire.read_frame(self.ans, wait)
@@ -190,7 +220,8 @@ class StudentProcess:
                 owner.update({r: where for r in range(start, len(enc.refs))})
             encoded.append({"args": {"t": "list", "items": items[:len(a)]},
                             "kwargs": {"t": "dict", "items": dict(zip(k, items[len(a):]))}})
-        header = {"op": "call", "fn": name, "calls": encoded, "evict": self.cache.take_evicted()}
+        header = {"op": "call", "fn": name, "calls": encoded, "evict": self.cache.take_evicted(),
+                  "print": self.printed.wanted()}
         rng_states = {r: o.bit_generator.state for r, o in enumerate(enc.refs) if isinstance(o, np.random.Generator)}
         now = time.monotonic()
         if now - self._cpu_read_at > 0.05:  # a /proc read at most every 50 ms of calls
@@ -208,6 +239,8 @@ class StudentProcess:
         except wire.WireError as err:
             self.stop()
             raise StudentError(f"your function's answer could not be read ({err})") from None
+        self.drain_output()  # all it printed before answering is in the pipe by now
+        self.printed.count_skipped(answer.get("printed"))
         self.mutated = _mutated_arguments(answer, owner, rng_states)
         try:
             return _judge_answer(answer, payload, enc, len(calls))
@@ -226,7 +259,8 @@ class StudentProcess:
             why = {"SIGXCPU": "it used up its CPU time", "SIGSEGV": "it crashed (segmentation fault)",
                    "SIGKILL": "it was killed (out of memory?)", "SIGXFSZ": "it wrote too much output"}
             return why.get(name, f"killed by {name}")
-        tail = (Path(self.workdir) / "student.log").read_bytes()[-300:].decode("utf-8", "replace").strip()
+        self.drain_output()
+        tail = self.printed.tail.decode("utf-8", "replace").strip()
         last = tail.splitlines()[-1][:200] if tail else ""
         if "MemoryError" in last:
             return "it ran out of memory"
@@ -265,16 +299,16 @@ class _Forked:
             pass
 
 
-def _fork_student(workdir: str, env: dict, log_fd: int, req_r: int, ans_w: int) -> _Forked:
+def _fork_student(workdir: str, env: dict, out_fd: int, req_r: int, ans_w: int) -> _Forked:
     pid = os.fork()
     if pid:
         return _Forked(pid)
-    try:  # the child: only its two pipes and its log stay open; then it is an ordinary student process
+    try:  # the child: only its two pipes and its output pipe stay open; then it is an ordinary student process
         os.setsid()
         null = os.open(os.devnull, os.O_RDONLY)
         os.dup2(null, 0)
-        os.dup2(log_fd, 1)
-        os.dup2(log_fd, 2)
+        os.dup2(out_fd, 1)
+        os.dup2(out_fd, 2)
         keep = sorted({req_r, ans_w})
         os.closerange(3, keep[0])
         os.closerange(keep[0] + 1, keep[1])

@@ -5,14 +5,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from grader.checks import title as _title
 from grader.runner import SubmissionReport
 
 _MARK = {"passed": "PASS", "failed": "FAIL", "error": "ERROR", "timeout": "TIMEOUT",
          "not_implemented": "TODO", "not_run": "----"}
-
-
-def _title(check_name: str) -> str:
-    return check_name.removeprefix("test_").replace("_", " ")
 
 
 def _pts(x: float) -> str:
@@ -35,6 +32,8 @@ def format_text(report: SubmissionReport, verbose: bool = True) -> str:
                          f"{_pts(c.points)}/{_pts(c.possible)})")
             if c.feedback:
                 lines.append(f"           {c.feedback}")
+        if ex.output:
+            lines += [f"    {ln}" for ln in ex.output.splitlines()]
     return "\n".join(lines) + "\n"
 
 

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from grader.checks import time_scale
 from grader.extract import Exercise, Status, Submission, SubmissionError, read_submission
+from grader.printed import describe as describe_output
 from grader.registry import Suite, load_suite, suite_for_notebook, suite_keys
 from grader.sandbox import run_judge
 
@@ -38,6 +39,7 @@ class ExerciseReport:
     # / sandbox_error (the grader could not lock the student in: its problem, not the student's)
     summary: str  # one line for the student
     checks: list[CheckResult] = field(default_factory=list)
+    output: str = ""  # what the student's code printed during the checks, cut, with a note (grader.printed)
 
     @property
     def points(self) -> float:
@@ -181,7 +183,8 @@ def grade_exercise(suite: Suite, sub: Submission, ex: Exercise) -> ExerciseRepor
     summary = f"{passed}/{len(results)} checks passed"
     if outcome.stopped:
         summary += f"; {outcome.stopped}"
-    return ExerciseReport(name, "stopped" if outcome.stopped else "graded", summary, results)
+    output = "\n".join(describe_output(outcome.printed)) if outcome.printed else ""
+    return ExerciseReport(name, "stopped" if outcome.stopped else "graded", summary, results, output)
 
 
 def _verdict(check, records: list[dict], stopped: str) -> CheckResult:

@@ -34,6 +34,7 @@ class JudgeOutcome:
     sandbox_error: bool = False  # the student process could not be locked in: the grader's problem
     records: list[dict] = field(default_factory=list)  # validated check records
     stopped: str = ""  # "" if the judge finished; otherwise why it did not
+    printed: dict | None = None  # what the student's code printed during the checks (grader.printed)
 
 
 def run_judge(suite_path: Path, exercise: str, source: str, imports: list[str], check_names: set[str], *,
@@ -63,7 +64,7 @@ def run_judge(suite_path: Path, exercise: str, source: str, imports: list[str], 
         if not stopped and proc.returncode != 0:
             stopped = _describe_exit(proc.returncode)
         event, records = protocol.parse_records(out or b"", check_names)
-    outcome = JudgeOutcome(records=records, stopped=stopped)
+    outcome = JudgeOutcome(records=records, stopped=stopped, printed=protocol.parse_output(out or b""))
     if event is not None:
         outcome.loaded = event["event"] == "loaded"
         outcome.sandbox_error = event["event"] == "sandbox_error"

@@ -24,6 +24,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from grader.checks import title as check_title
 from grader.gradebook import HEAD, TAIL, read_reports, read_rows, sidecar
 from grader.registry import load_suite, suite_keys
 
@@ -184,7 +185,7 @@ def format_stats(stats: CohortStats, top: int = 10) -> str:
             for (exn, name), cs in st.checks.items():
                 if exn != ex.name:
                     continue
-                title = name.removeprefix("test_").replace("_", " ")
+                title = check_title(name)
                 lines.append(f"    {title:<46} {cs.visibility:<6} passed by {_pct(cs.statuses['passed'], st.submissions):>4}"
                              f" of {st.submissions}; wrong in {cs.wrong} of {cs.judged} judged")
                 if cs.wrong:
@@ -193,7 +194,7 @@ def format_stats(stats: CohortStats, top: int = 10) -> str:
     if failures:
         lines.append("Most frequent failures (share of the submissions each check judged):")
         for share, n, nb, cs in sorted(failures, key=lambda f: (-f[0], -f[1]))[:top]:
-            title = cs.name.removeprefix("test_").replace("_", " ")
+            title = check_title(cs.name)
             lines.append(f"  {100 * share:3.0f}% ({n}/{cs.judged})  {nb} {cs.exercise}: {title}")
             if cs.message:
                 lines.append(textwrap.fill(cs.message, 100, initial_indent=" " * 8, subsequent_indent=" " * 8))

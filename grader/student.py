@@ -1,8 +1,9 @@
 """The student process: the only place where submitted code runs.
 
 Started by the judge (:mod:`grader.remote`) as ``python -m grader.student REQ_FD ANS_FD``, the
-file descriptors of two pipes, requests and answers (its stdout and stderr go to a log file nobody reads as
-a verdict). Before it runs a line of the submission it locks itself in:
+file descriptors of two pipes, requests and answers (its stdout and stderr are a third pipe, which the
+judge drains with a bound and never reads as a verdict; ``print`` formats only the output the judge
+still wants, see :mod:`grader.printed`). Before it runs a line of the submission it locks itself in:
 
 * as root: a private mount namespace in which ``solutions/``, ``grader/suites/``, ``tests/``,
   ``build/`` and ``.git`` of the repository (and any other path the job names) are empty,
@@ -312,6 +313,11 @@ def main(fds: tuple[int, int] | None = None) -> None:
         wire.write_frame(ANSWERS_FD, {"event": "sandbox_error", "detail": f"{type(exc).__name__}: {exc}"[:ERROR_CHARS]})
         return
     os.chdir(job["workdir"])
+    import builtins
+
+    from grader.printed import CappedPrint
+
+    capped = builtins.print = CappedPrint(allowance=4096)  # start-up output: only its tail is kept
     filename = job["filename"]
     try:
         namespace = _load(job)
@@ -329,8 +335,16 @@ def main(fds: tuple[int, int] | None = None) -> None:
         if header.get("op") != "call":
             break
         target = namespace.get(header.get("fn", ""))
+        wanted = header.get("print")
+        capped.allowance = min(wanted, 1 << 16) if isinstance(wanted, int) else 0
         answer, blobs = serve_call(target, header, payload, filename)
         _VJPS.clear()
+        answer["printed"], capped.skipped = capped.skipped, 0
+        for stream in (sys.stdout, sys.stderr):  # what the call printed reaches the judge before its answer
+            try:
+                stream.flush()
+            except BaseException:  # noqa: BLE001 -- a stream the student's code replaced or closed
+                pass
         wire.write_frame(ANSWERS_FD, answer, blobs)
     sys.stdout.flush()
     os._exit(0)

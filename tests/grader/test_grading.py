@@ -1,6 +1,7 @@
-"""The grader, proven both ways: solutions score full marks, untouched stubs
-score zero without crashing, and bad submissions cost only what is broken."""
+"""The grader, proven both ways: solutions score full marks (debugging prints and all), untouched
+stubs score zero without crashing, and bad submissions cost only what is broken."""
 
+import ast
 import csv
 import json
 import os
@@ -16,14 +17,58 @@ from grader.runner import grade
 NOTEBOOKS = build.student_notebooks()
 
 
-@pytest.mark.parametrize("nb_path", NOTEBOOKS, ids=lambda p: p.stem)
-def test_solved_notebook_scores_full_marks(nb_path, tmp_path):
-    solved = build.write_solved([nb_path], tmp_path)[0]
-    report = grade(solved)
+def with_debug_prints(source: str, exercises: tuple[str, ...]) -> str:
+    """``source`` with ``print("debug", <every argument>)`` as the first statement of each exercise."""
+    lines = source.splitlines()
+    inserts = []
+    for node in ast.parse(source).body:
+        if isinstance(node, ast.FunctionDef) and node.name in exercises:
+            docstring = isinstance(node.body[0], ast.Expr) and isinstance(node.body[0].value, ast.Constant)
+            first = node.body[1] if docstring and len(node.body) > 1 else node.body[0]
+            names = [a.arg for a in node.args.posonlyargs + node.args.args + node.args.kwonlyargs]
+            inserts.append((first.lineno - 1, " " * first.col_offset + f"print('debug', {', '.join(names)})"))
+    for at, text in sorted(inserts, reverse=True):
+        lines.insert(at, text)
+    return "\n".join(lines) + "\n"
+
+
+@pytest.fixture(scope="module")
+def graded_with_prints(tmp_path_factory):
+    """The report of each solved notebook whose exercises print all their arguments first thing
+    (as a student's debugging print would), graded once per notebook."""
+    reports: dict[str, object] = {}
+
+    def get(nb_path: Path):
+        if nb_path.stem not in reports:
+            suite = load_suite("nb" + nb_path.stem)
+            solved = build.write_solved([nb_path], tmp_path_factory.mktemp(nb_path.stem))[0]
+            nb = nbformat.read(solved, as_version=4)
+            for cell in nb.cells:
+                if cell.cell_type == "code" and any(f"def {name}(" in cell.source for name in suite.exercises):
+                    cell.source = with_debug_prints(cell.source, suite.exercises)
+            nbformat.write(nb, solved)
+            reports[nb_path.stem] = grade(solved)
+        return reports[nb_path.stem]
+
+    return get
+
+
+@pytest.mark.parametrize("nb_path, exercise", [(p, e) for p in NOTEBOOKS for e in load_suite("nb" + p.stem).exercises],
+                         ids=lambda v: v.stem if isinstance(v, Path) else v)
+def test_solution_scores_full_marks_even_with_a_debug_print(nb_path, exercise, graded_with_prints):
+    """Every exercise of every solved notebook scores full marks, also with a print of all its
+    arguments as its first statement (a learning check calls it tens of thousands of times); the
+    report says that the output was cut, and shows nothing printed during a hidden check."""
+    report = graded_with_prints(nb_path)
     assert not report.error
-    failing = [(e.name, c.name, c.feedback) for e in report.exercises for c in e.checks if c.status != "passed"]
-    assert not failing
-    assert report.points == report.possible == load_suite("nb" + nb_path.stem).total_points > 0
+    assert report.possible == load_suite("nb" + nb_path.stem).total_points > 0
+    ex = next(e for e in report.exercises if e.name == exercise)
+    failing = [(c.name, c.status, c.feedback) for c in ex.checks if c.status != "passed"]
+    assert not failing and ex.points == ex.possible > 0
+    assert "your code printed during the checks" in ex.output and "were cut (not formatted, not shown)" in ex.output
+    hidden = {c.name.removeprefix("test_").replace("_", " ") for c in ex.checks if c.visibility == "hidden"}
+    shown = {ln.split("'")[1] for ln in ex.output.splitlines() if ln.startswith("  during '")}
+    assert shown and not shown & hidden
 
 
 @pytest.mark.parametrize("nb_path", NOTEBOOKS, ids=lambda p: p.stem)
