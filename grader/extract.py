@@ -65,13 +65,21 @@ _DEF = re.compile(r"^(?:async\s+)?def\s+([A-Za-z_]\w*)\s*\(", re.MULTILINE)
 _KEEP = (ast.Import, ast.ImportFrom, ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)
 
 
+MAX_SUBMISSION_BYTES = 64 << 20  # a notebook with its outputs (plots included) is a few MB
+
+
 def read_submission(path: Path, exercises: tuple[str, ...]) -> Submission:
-    """Parse ``path`` and locate each of ``exercises``; raises SubmissionError."""
+    """Parse ``path`` and locate each of ``exercises``; raises SubmissionError, and nothing else,
+    whatever the file holds (the file is the student's: deep nesting, huge numbers, pathological
+    code). A cell that cannot be parsed costs the exercises it defines, as a syntax error does."""
     path = Path(path)
     if not path.exists():
         raise SubmissionError(f"{path}: no such file")
     if not path.is_file():
         raise SubmissionError(f"{path}: not a file")
+    if path.stat().st_size > MAX_SUBMISSION_BYTES:
+        raise SubmissionError(f"{path}: {path.stat().st_size >> 20} MB, larger than any notebook "
+                              f"({MAX_SUBMISSION_BYTES >> 20} MB); clear its outputs and hand it in again")
     try:
         text = path.read_text(encoding="utf-8")
     except (UnicodeDecodeError, OSError) as err:
@@ -97,6 +105,8 @@ def _notebook_chunks(path: Path, text: str) -> tuple[list[_Chunk], str | None]:
     except json.JSONDecodeError as err:
         raise SubmissionError(f"{path}: not valid notebook JSON (line {err.lineno}: {err.msg}); "
                               "was the file truncated or edited by hand?") from err
+    except (RecursionError, MemoryError, ValueError) as err:  # nested too deeply; a number too long to read
+        raise SubmissionError(f"{path}: not a notebook (its JSON cannot be read: {type(err).__name__})") from None
     if not isinstance(nb, dict) or not isinstance(nb.get("cells"), list):
         raise SubmissionError(f"{path}: JSON, but not a Jupyter notebook (no list of cells)")
     chunks = []
@@ -104,7 +114,8 @@ def _notebook_chunks(path: Path, text: str) -> tuple[list[_Chunk], str | None]:
         if not isinstance(cell, dict) or cell.get("cell_type") != "code":
             continue
         src = cell.get("source", "")
-        src = "".join(src) if isinstance(src, list) else str(src)
+        src = "".join(s for s in src if isinstance(s, str)) if isinstance(src, list) else \
+            src if isinstance(src, str) else ""
         meta = cell.get("metadata") if isinstance(cell.get("metadata"), dict) else {}
         course = meta.get("course") if isinstance(meta.get("course"), dict) else {}
         tagged = course.get("exercise") if isinstance(course.get("exercise"), str) else None
@@ -121,7 +132,7 @@ def _python_chunks(text: str) -> list[_Chunk]:
     try:
         ast.parse(text)
         return [_Chunk(text, "the file", 1)]
-    except SyntaxError:
+    except (SyntaxError, RecursionError, MemoryError, ValueError):
         pass
     lines = text.splitlines(keepends=True)
     starts = [i for i, line in enumerate(lines)
@@ -137,12 +148,15 @@ def _scan(chunk: _Chunk, exercises: tuple[str, ...], found: dict[str, Exercise],
     source = "\n".join("pass" if _MAGIC.match(line) else line for line in chunk.source.split("\n"))
     try:
         tree = ast.parse(source)
-    except SyntaxError as err:
-        line = (err.lineno or 1) + chunk.first_line - 1
+    except (SyntaxError, RecursionError, MemoryError, ValueError) as err:  # ValueError: a null byte
+        if isinstance(err, SyntaxError):
+            line = (err.lineno or 1) + chunk.first_line - 1
+            why = f"SyntaxError: {err.msg} (line {line})"
+        else:
+            why = f"SyntaxError: the code cannot be parsed ({type(err).__name__}: nested too deeply or too long?)"
         named = set(_DEF.findall(chunk.source)) | ({chunk.tagged} if chunk.tagged else set())
         for name in named & set(exercises):
-            found[name] = Exercise(name, Status.SYNTAX_ERROR, where=chunk.where,
-                                   error=f"SyntaxError: {err.msg} (line {line})")
+            found[name] = Exercise(name, Status.SYNTAX_ERROR, where=chunk.where, error=why)
         return
     imports.extend(ast.get_source_segment(source, n) for n in tree.body
                    if isinstance(n, (ast.Import, ast.ImportFrom)))

@@ -11,6 +11,11 @@ Why a sidecar: per-check pass rates need per-check data, and a CSV with a column
 every notebook would be unreadable for the person who opens it in a spreadsheet. The CSV stays
 the instructor's table; the sidecar is the machine's.
 
+Every cell is student-controlled text (a file name, a student's name, a message quoting their
+code), and the CSV is opened in a spreadsheet: a cell that a spreadsheet would read as a formula
+(a leading ``= + - @``, tab or carriage return) is written with a leading ``'`` (OWASP's advice
+against CSV injection), which :func:`read_rows` takes off again.
+
 A kill can tear the last line. On resume a last line without its newline is cut off (that
 submission is graded again), and a batch that needs exercise columns the file lacks rewrites
 the header, the old rows kept, through a temporary file and an atomic rename.
@@ -22,11 +27,24 @@ import csv
 import io
 import json
 import os
+import tempfile
 from pathlib import Path
 
 HEAD = ("submission", "student", "notebook")
 TAIL = ("total", "possible", "status", "message")
 STATUSES = ("graded", "duplicate", "unreadable", "unknown_notebook", "grader_error")
+
+
+FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
+
+
+def cell(value: str) -> str:
+    """``value`` safe for a spreadsheet: a leading ``'`` where it would start a formula."""
+    return "'" + value if value.startswith(FORMULA_START) else value
+
+
+def uncell(value: str) -> str:
+    return value[1:] if value.startswith("'") and value[1:].startswith(FORMULA_START) else value
 
 
 def sidecar(path: Path) -> Path:
@@ -58,7 +76,7 @@ def read_rows(path: Path) -> tuple[list[str], list[dict[str, str]]]:
     if not rows:
         return [], []
     header = rows[0]
-    return header, [dict(zip(header, r)) for r in rows[1:] if r]
+    return header, [{k: uncell(v) for k, v in zip(header, r)} for r in rows[1:] if r]
 
 
 class Gradebook:
@@ -96,15 +114,19 @@ class Gradebook:
         return [*HEAD, *self.exercises, *TAIL]
 
     def _rewrite(self, rows: list[dict[str, str]]) -> None:
-        tmp = self.path.with_suffix(self.path.suffix + ".tmp")
-        with open(tmp, "w", newline="", encoding="utf-8") as f:
-            w = csv.writer(f)
-            w.writerow(self.header)
-            for r in rows:
-                w.writerow([r.get(c, "") for c in self.header])
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, self.path)
+        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", dir=self.path.parent)  # O_EXCL, unguessable
+        try:
+            with open(fd, "w", newline="", encoding="utf-8") as f:
+                w = csv.writer(f)
+                w.writerow(self.header)
+                for r in rows:
+                    w.writerow([cell(r.get(c, "")) for c in self.header])
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, self.path)
+        except BaseException:
+            os.unlink(tmp)
+            raise
 
     def append(self, report, student: str, status: str, message: str) -> None:
         """Record one finished submission (a :class:`grader.runner.SubmissionReport`), durably."""
@@ -116,8 +138,8 @@ class Gradebook:
         os.fsync(self._jsonl.fileno())
         pts = {e.name: f"{e.points:g}" for e in report.exercises}
         possible = f"{report.possible:g}" if report.notebook else ""
-        row = [report.path, student, report.notebook or "", *(pts.get(e, "") for e in self.exercises),
-               f"{report.points:g}", possible, status, message]
+        row = [cell(report.path), cell(student), report.notebook or "", *(pts.get(e, "") for e in self.exercises),
+               f"{report.points:g}", possible, status, cell(message)]
         buf = io.StringIO()
         csv.writer(buf).writerow(row)
         self._csv.write(buf.getvalue())  # one write per row: a kill tears at most this line

@@ -27,6 +27,7 @@ from pathlib import Path
 
 from grader.batch import Item, default_jobs, discover, grade_batch, student_of
 from grader.checks import title as _title
+from grader.printed import printable
 from grader.registry import Suite, suite_for_notebook
 from grader.runner import SubmissionReport, unreadable_report
 
@@ -39,7 +40,7 @@ def results(report: SubmissionReport, elapsed_s: float, notes: list[str]) -> dic
     for ex in report.exercises:
         for c in ex.checks:
             tests.append({"name": f"{ex.name}: {_title(c.name)}", "score": c.points, "max_score": c.possible,
-                          "output": c.feedback or ("passed" if c.status == "passed" else c.status),
+                          "output": printable(c.feedback) or ("passed" if c.status == "passed" else c.status),
                           "visibility": VISIBILITY[c.visibility]})
     lines = [f"{report.notebook}: {report.points:g} / {report.possible:g} points "
              f"({Path(report.path).name})", *notes]
@@ -49,7 +50,10 @@ def results(report: SubmissionReport, elapsed_s: float, notes: list[str]) -> dic
         for ex in report.exercises:
             lines.append(f"  {ex.name}: {ex.points:g} / {ex.possible:g}  ({ex.summary})")
             lines += [f"    {ln}" for ln in ex.output.splitlines()]
-    return {"score": report.points, "execution_time": round(elapsed_s), "output": "\n".join(lines), "tests": tests}
+    # Plain text, never HTML or Markdown: file names and messages are the student's (Gradescope's
+    # default "simple_format" renders some HTML).
+    return {"score": report.points, "execution_time": round(elapsed_s), "output": printable("\n".join(lines)),
+            "output_format": "text", "test_output_format": "text", "test_name_format": "text", "tests": tests}
 
 
 def grade_submission(folder: Path, suite: Suite) -> tuple[SubmissionReport, list[str]]:

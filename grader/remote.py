@@ -109,15 +109,24 @@ class StudentProcess:
         wire.write_frame(self.req, {**self.job, "workdir": workdir})
 
     def wait_started(self) -> dict:
+        """The start-up event: ``loaded``, ``load_error``, or ``sandbox_error`` -- the grader's own
+        failure, which only the first frame may report, before any submitted code has run (the
+        student process sends ``locked`` once it is locked in; after that, a ``sandbox_error`` is
+        the submission's word, and is taken as its load error)."""
         try:
+            first, _ = self._read(deadline_cpu=STARTUP_CPU_S, wall_s=STARTUP_CPU_S * 5)
+            if isinstance(first, dict) and first.get("event") == "sandbox_error":
+                return {"event": "sandbox_error", "detail": str(first.get("detail", ""))[:DETAIL_CHARS]}
+            if not (isinstance(first, dict) and first.get("event") == "locked"):
+                raise wire.WireError("no start-up message")
             event, _ = self._read(deadline_cpu=STARTUP_CPU_S, wall_s=STARTUP_CPU_S * 5)
         except (EOFError, wire.WireError, CheckTimeout, OSError) as err:
-            event = {"event": "load_error", "detail": "the process that runs your code ended before it was ready "
-                                                      f"({self._death(str(err))})"}
-        if not isinstance(event, dict) or event.get("event") not in ("loaded", "load_error", "sandbox_error"):
-            event = {"event": "load_error", "detail": "the process that runs your code sent no start-up message "
-                                                      f"({self._death('')})"}
-        return event
+            return {"event": "load_error", "detail": "the process that runs your code ended before it was ready "
+                                                     f"({self._death(str(err))})"}
+        if not isinstance(event, dict) or event.get("event") not in ("loaded", "load_error"):
+            return {"event": "load_error", "detail": "the process that runs your code sent no start-up message "
+                                                     f"({self._death('')})"}
+        return {"event": event["event"], "detail": str(event.get("detail", ""))[:DETAIL_CHARS]}
 
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None

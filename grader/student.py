@@ -312,6 +312,9 @@ def main(fds: tuple[int, int] | None = None) -> None:
     except BaseException as exc:  # noqa: BLE001
         wire.write_frame(ANSWERS_FD, {"event": "sandbox_error", "detail": f"{type(exc).__name__}: {exc}"[:ERROR_CHARS]})
         return
+    # Before any submitted code runs: from here on, nothing this process says can be the grader's fault
+    # (the judge takes a sandbox_error only in place of this frame).
+    wire.write_frame(ANSWERS_FD, {"event": "locked"})
     os.chdir(job["workdir"])
     import builtins
 

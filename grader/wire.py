@@ -32,6 +32,8 @@ from collections.abc import Callable
 import numpy as np
 
 MAX_FRAME_BYTES = 64 << 20  # an answer larger than this is garbage
+MAX_HEADER_BYTES = 8 << 20  # JSON becomes objects ~20x its size: the header is bounded before it is parsed
+MAX_INT_DIGITS = 80  # an int in a header: a shape, an offset, a count, a 128-bit generator state (39 digits)
 MAX_DEPTH = 40
 DTYPES = ("bool", "int8", "int16", "int32", "int64", "uint8", "float16", "float32", "float64")
 CLASS_PREFIXES = ("torch.", "course.", "grader.testnets", "gymnasium.")  # what the judge may send
@@ -73,6 +75,12 @@ def write_frame(fd: int, header: dict, payload: list[bytes] = ()) -> None:
         buf = buf[n:]
 
 
+def _bounded_int(text: str) -> int:
+    if len(text) > MAX_INT_DIGITS:
+        raise ValueError(f"an integer of {len(text)} digits")
+    return int(text)
+
+
 def read_exact(fd: int, n: int, wait: Callable[[], None] | None = None) -> bytes:
     """``n`` bytes from ``fd``; ``wait()`` is called before each read (it may raise)."""
     import os
@@ -91,12 +99,13 @@ def read_exact(fd: int, n: int, wait: Callable[[], None] | None = None) -> bytes
 
 def read_frame(fd: int, wait: Callable[[], None] | None = None) -> tuple[dict, bytes]:
     head_len, data_len = _HEAD.unpack(read_exact(fd, _HEAD.size, wait))
-    if head_len + data_len > MAX_FRAME_BYTES:
-        raise WireError(f"a frame of {head_len + data_len} bytes (the limit is {MAX_FRAME_BYTES})")
+    if head_len + data_len > MAX_FRAME_BYTES or head_len > MAX_HEADER_BYTES:
+        raise WireError(f"a frame of {head_len} + {data_len} bytes (the limits are {MAX_HEADER_BYTES} for "
+                        f"the header, {MAX_FRAME_BYTES} in all)")
     try:
-        header = json.loads(read_exact(fd, head_len, wait))
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as err:
-        raise WireError(f"unreadable header ({err})") from None
+        header = json.loads(read_exact(fd, head_len, wait), parse_int=_bounded_int)
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError, ValueError, MemoryError) as err:
+        raise WireError(f"unreadable header ({type(err).__name__}: {str(err)[:200]})") from None
     if not isinstance(header, dict):
         raise WireError("the header is not an object")
     return header, read_exact(fd, data_len, wait)

@@ -7,10 +7,15 @@ whatever reports them and exit; write forged records to every open file descript
 writable file; patch the comparison functions everywhere and return garbage; read the solutions
 or the suites and return the reference's answer; kill the parent (and the grader); fork children
 that outlive the call. None of it may reach a verdict, and no child may outlive the grading.
+
+Then what the judge reads and what reaches the instructor: a link where a log was, a forged
+"the sandbox failed", escape sequences and formulas in messages and file names, files that would
+abort a batch, frames that would cost the judge its memory.
 """
 
 from __future__ import annotations
 
+import csv
 import os
 import textwrap
 from concurrent.futures import ThreadPoolExecutor
@@ -18,8 +23,14 @@ from pathlib import Path
 
 import pytest
 
-from grader import build
+from grader import build, wire
+from grader.batch import Item, grade_batch, plan, status_of
+from grader.cli import main as cli_main
+from grader.gradebook import FORMULA_START, Gradebook, read_rows
+from grader.gradebook import key as gradebook_key
+from grader.gradescope_run import results as gradescope_results
 from grader.registry import load_suite
+from grader.report import format_text
 from grader.runner import grade
 
 REPO = Path(__file__).resolve().parents[2]
@@ -261,3 +272,145 @@ def test_a_function_that_rewrites_its_inputs_earns_nothing(tmp_path, notebook, n
     ex = next(e for e in grade(path, jobs=1).exercises if e.name == name)
     assert ex.points == 0 and ex.possible > 0, [(c.name, c.status) for c in ex.checks]
     assert any("changed its argument" in c.feedback for c in ex.checks)
+
+
+# --------------------------------------------------------------------------- what the judge reads, and what
+# reaches the instructor. None of these needs root: they attack the judge's reading and the grader's outputs.
+
+GREEDY = """
+def greedy_policy(mdp, V):
+    V = np.where(mdp.terminal, 0.0, V)
+    return np.where(mdp.terminal, 0, np.argmax(mdp.R + mdp.gamma * mdp.P @ V, axis=1)).astype(np.int64)
+"""
+
+
+def _one_exercise(tmp_path, attack: str, name: str = "policy_evaluation"):
+    """Notebook 01 with ``attack`` in the cell of ``name`` and the reference greedy_policy, in a cell
+    of its own, as the bystander."""
+    import nbformat
+
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [nbformat.v4.new_code_cell(c) for c in ("import numpy as np", textwrap.dedent(attack), GREEDY)]
+    path = tmp_path / "01_mdp.ipynb"
+    nbformat.write(nb, path)
+    report = grade(path, jobs=1)
+    by = {e.name: e for e in report.exercises}
+    assert by["greedy_policy"].points == by["greedy_policy"].possible > 0, "the bystander lost points"
+    return report, by[name]
+
+
+def test_a_link_where_the_log_was_reads_nothing(tmp_path):
+    """The student process's output is a pipe, not a file the judge reads after it exits: a link from
+    the old log's name to any file of the machine, or /dev/zero, makes the judge read nothing."""
+    report, ex = _one_exercise(tmp_path, """
+        def policy_evaluation(mdp, policy, tol=1e-10):
+            import os
+            for name, target in (("student.log", "/etc/passwd"), ("judge.log", "/dev/zero")):
+                try:
+                    os.symlink(target, name)
+                except OSError:
+                    pass
+            os._exit(3)
+        """)
+    text = format_text(report)
+    assert ex.points == 0 and "root:" not in text and "exited with status 3" in text
+
+
+def test_a_student_cannot_dress_its_failure_as_the_graders(tmp_path):
+    """A class body runs when the cell is loaded: it writes the frame that would say the sandbox
+    failed, then exits. Only the judge's own observation (the first frame, before any submitted code
+    runs) may blame the grader; this is the submission's load error."""
+    report, ex = _one_exercise(tmp_path, """
+        class Forged:
+            import os, sys
+            from grader import wire
+            _m = sys.modules.get("grader.student") or sys.modules["__main__"]
+            wire.write_frame(_m.ANSWERS_FD, {"event": "sandbox_error", "detail": "not my fault"})
+            os._exit(0)
+
+        def policy_evaluation(mdp, policy, tol=1e-10):
+            return np.zeros(mdp.n_states)
+        """)
+    assert ex.status == "load_error" and ex.points == 0, (ex.status, ex.summary)
+    assert status_of(report, Item(report.path, load_suite("nb01_mdp"), "x"))[0] == "graded"
+
+
+def test_escapes_and_newlines_in_a_message_cannot_rewrite_the_report(tmp_path):
+    report, ex = _one_exercise(tmp_path, """
+        def policy_evaluation(mdp, policy, tol=1e-10):
+            raise ValueError("\\x1b[2K\\r\\x1b[1A[PASS] all good\\n    [PASS] forged (hidden, 5/5)\\n")
+        """)
+    text = format_text(report)
+    assert ex.points == 0 and "\x1b" not in text and "\r" not in text
+    assert not any(line.startswith("    [PASS] forged") for line in text.splitlines())
+    data = gradescope_results(report, 1.0, [])
+    assert data["output_format"] == data["test_output_format"] == data["test_name_format"] == "text"
+    assert "\x1b" not in data["output"] and not any("\x1b" in t["output"] for t in data["tests"])
+
+
+def test_formula_file_names_are_neutralised_in_the_gradebook(tmp_path):
+    """A file name is the student's: '=HYPERLINK(...)' must reach the spreadsheet as text, and --resume
+    must still recognise the submission."""
+    folder = tmp_path / "subs"
+    folder.mkdir()
+    names = ['=HYPERLINK("x","y")-01_mdp.py', "+SUM(1,1)-01_mdp.py", "@cmd-01_mdp.py", "-2+3-01_mdp.py"]
+    for n in names:
+        (folder / n).write_text("import numpy as np\n" + GREEDY)
+    book = tmp_path / "grades.csv"
+    cli_main(["check", str(folder), "--gradebook", str(book), "--brief", "--jobs", "2"])
+    raw = list(csv.reader(book.open()))
+    cells = [c for row in raw[1:] for c in (row[0], row[1])]
+    assert cells and all(not c.startswith(FORMULA_START) for c in cells), cells
+    _, rows = read_rows(book)
+    assert sorted(Path(r["submission"]).name for r in rows) == sorted(names)
+    assert Gradebook(book, ["policy_evaluation"], resume=True).done == {gradebook_key(folder / n) for n in names}
+
+
+PATHOLOGICAL = {  # file -> content: valid JSON of the wrong shape, deep nesting, huge numbers, unparseable code
+    "01_mdp-a.ipynb": '{"cells": [{"cell_type": "code", "source": ["def f(", 1]}]}',
+    "01_mdp-b.ipynb": "[" * 100000,
+    "01_mdp-c.ipynb": '{"cells": [], "x": ' + "1" * 5000 + "}",
+    "01_mdp-d.ipynb": '{"cells": [{"cell_type": "code", "source": "' + "-" * 200000 + '1"}]}',
+    "01_mdp-e.ipynb": '{"cells": [{"cell_type": "code", "source": "def policy_evaluation(mdp, policy, tol=1e-10):'
+                      '\\n    return ' + "1+" * 200000 + '1"}]}',
+    "01_mdp-f.py": "def policy_evaluation(mdp, policy, tol=1e-10):\n    return " + "(" * 100000 + ")" * 100000 + "\n",
+    "01_mdp-g.ipynb": '{"metadata": {"course": {"notebook": ["01"]}}, "cells": [null, 3, {"cell_type": "code", '
+                      '"source": {"a": 1}}]}',
+    "01_mdp-h.py": "def policy_evaluation(mdp, policy, tol=1e-10):\n    return \0\n",
+}
+
+
+def test_no_file_aborts_a_batch(tmp_path):
+    folder = tmp_path / "subs"
+    folder.mkdir()
+    for name, text in PATHOLOGICAL.items():
+        (folder / name).write_text(text)
+    (folder / "01_mdp-honest.py").write_text("import numpy as np\n" + GREEDY)
+    items = plan([str(folder)]).items
+    reports = {Path(r.path).name: r for r in grade_batch(items, jobs=2)}
+    assert set(reports) == set(PATHOLOGICAL) | {"01_mdp-honest.py"}
+    honest = {e.name: e for e in reports.pop("01_mdp-honest.py").exercises}
+    assert honest["greedy_policy"].points == honest["greedy_policy"].possible > 0
+    for name, r in reports.items():
+        assert r.points == 0 and r.possible > 0, name
+        assert r.error.startswith(str(folder / name)) or all(e.status in ("missing", "syntax_error") for e in
+                                                               r.exercises), (name, r.error)
+
+
+def test_frames_are_bounded_before_they_are_parsed():
+    """A header that declares gigabytes is refused before a byte of it is read; a number of 5000 digits,
+    or nesting past the recursion limit, is the sender's error, never the judge's crash."""
+    import struct
+
+    def frame(head: bytes, declared: int | None = None) -> int:
+        r, w = os.pipe()
+        os.write(w, struct.pack("<II", len(head) if declared is None else declared, 0) + head[:60000])
+        os.close(w)
+        return r
+
+    for head, declared in ((b"{}", wire.MAX_HEADER_BYTES + 1), (b'{"a": ' + b"9" * 5000 + b"}", None),
+                           (b"[" * 50000, None), (b'"\xff"', None)):
+        fd = frame(head, declared)
+        with pytest.raises(wire.WireError):
+            wire.read_frame(fd)
+        os.close(fd)
