@@ -9,7 +9,12 @@ import signal
 import subprocess
 import time
 
-UID_BASE = 200_000  # as root, the student process runs as UID_BASE + its judge's pid: unique, unprivileged
+# As root, the student process runs as UID_BASE + its judge's pid: unique and unprivileged, and in a
+# range no account uses: above SSSD's default ID-mapping range (200000-2000200000) and systemd's
+# container range (524288-1879048191), below its foreign range (from 2147352576) and 2^31 (pid_max is
+# at most 2^22). The student process refuses a uid that names an account all the same.
+UID_BASE = 2_001_000_000
+_CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 
 def uid_for_judge(judge_pid: int) -> int:
@@ -49,6 +54,40 @@ def kill_uid(uid: int) -> None:
             except OSError:
                 pass
         time.sleep(0.01)
+
+
+def cpu_seconds(pid: int) -> float:
+    """CPU time of ``pid``: its threads, and the children it waited for (0 if it is gone)."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            fields = f.read().rsplit(b")", 1)[1].split()
+        return sum(int(x) for x in fields[11:15]) / _CLK_TCK
+    except (OSError, IndexError, ValueError):
+        return 0.0
+
+
+def cpu_of_the_rest(pid: int, uid: int | None) -> float:
+    """CPU time of every other process ``pid`` started that no one has waited for yet (a waited one is
+    in its waiter's count), zombies included: as root, those of user ``uid`` (no process can leave
+    it); otherwise those of ``pid``'s session (``pid`` leads one)."""
+    total = 0.0
+    for other in _pids():
+        if other == pid:
+            continue
+        try:
+            if uid is not None:
+                with open(f"/proc/{other}/status", "rb") as f:
+                    mine = any(line.startswith(b"Uid:") and int(line.split()[1]) == uid for line in f)
+                if not mine:
+                    continue
+            with open(f"/proc/{other}/stat", "rb") as f:
+                fields = f.read().rsplit(b")", 1)[1].split()
+            if uid is None and int(fields[3]) != pid:
+                continue
+            total += sum(int(x) for x in fields[11:15]) / _CLK_TCK
+        except (OSError, IndexError, ValueError):
+            continue
+    return total
 
 
 def _pids() -> list[int]:

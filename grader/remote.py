@@ -29,14 +29,14 @@ from grader import wire
 from grader.printed import Printed, drain
 from grader.wire import torch_if_loaded
 from grader.protocol import DETAIL_CHARS, CheckTimeout, StudentError
-from grader.reaper import kill_tree, uid_for_judge
+from grader.reaper import cpu_of_the_rest, cpu_seconds, kill_tree, uid_for_judge
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 HIDDEN = ("solutions", "grader/suites", "tests", "build", ".git")  # not readable by submitted code
 F_SETPIPE_SZ = 1031
 STARTUP_CPU_S = 60.0  # importing torch and the cell
 MAX_RESTARTS = 3
-_CLK_TCK = os.sysconf("SC_CLK_TCK")
+REST_SCAN_S = 0.5
 
 
 def student_uid() -> int | None:
@@ -58,6 +58,7 @@ class StudentProcess:
         self.budget_start = 0.0
         self.check_budget = float("inf")
         self._cpu_read_at = 0.0
+        self._rest_at, self._rest_cpu = float("-inf"), 0.0  # CPU of the processes it started and did not wait for
         self.printed = Printed()  # what the student's code printed, over restarts (grader.printed)
         self.out: int | None = None  # the read end of its stdout and stderr
 
@@ -158,17 +159,20 @@ class StudentProcess:
         self.req = self.ans = self.out = None
         kill_tree(self.proc, self.job["uid"])
         self.proc = None
+        self._rest_at, self._rest_cpu = float("-inf"), 0.0
         shutil.rmtree(self.workdir, ignore_errors=True)
 
     # ----------------------------------------------------------------- CPU budget
     def cpu_time(self) -> float:
-        """CPU seconds used by the student process (all its threads, and children it waited for)."""
-        try:
-            with open(f"/proc/{self.proc.pid}/stat", "rb") as f:
-                fields = f.read().rsplit(b")", 1)[1].split()
-            return sum(int(x) for x in fields[11:15]) / _CLK_TCK
-        except (OSError, IndexError, ValueError):
+        """CPU seconds used by the student process and everything it started: its threads, the children
+        it waited for, and those it did not (a computation handed to a child that is never waited for
+        is counted too)."""
+        if self.proc is None:
             return 0.0
+        now = time.monotonic()
+        if now - self._rest_at > REST_SCAN_S:  # a scan of /proc: at most twice a second
+            self._rest_at, self._rest_cpu = now, cpu_of_the_rest(self.proc.pid, self.job["uid"])
+        return cpu_seconds(self.proc.pid) + self._rest_cpu
 
     def begin_check(self, cpu_budget_s: float, title: str = "", public: bool = False) -> None:
         """A check starts: its CPU budget, and whether what the student's code prints in it may be

@@ -53,6 +53,7 @@ def lock_in(job: dict) -> None:
                 if libc.mount(b"tmpfs", path.encode(), b"tmpfs", flags, b"size=4k,mode=0555") != 0:
                     raise OSError(ctypes.get_errno(), f"hiding {path} failed")
         resource.setrlimit(resource.RLIMIT_NPROC, (job.get("max_procs", 64),) * 2)
+        _refuse_an_account(uid)
         os.setgroups([])
         os.setgid(uid)
         os.setuid(uid)
@@ -67,6 +68,18 @@ def lock_in(job: dict) -> None:
     resource.setrlimit(resource.RLIMIT_CPU, (int(job["cpu_s"]), int(job["cpu_s"]) + 5))
     resource.setrlimit(resource.RLIMIT_FSIZE, (64 << 20,) * 2)
     resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
+
+
+def _refuse_an_account(uid: int) -> None:
+    """The student's user id must be nobody's: on a host whose directory (LDAP, SSSD) names it, the
+    student would run as that person, and the reaper would kill that person's processes."""
+    import pwd
+
+    try:
+        owner = pwd.getpwuid(uid).pw_name
+    except KeyError:
+        return
+    raise OSError(f"user id {uid} belongs to the account {owner!r}; change grader.reaper.UID_BASE")
 
 
 def _mount(libc, source: str, target: str, fstype: str | None, flags: int, data: str | None) -> None:

@@ -414,3 +414,24 @@ def test_frames_are_bounded_before_they_are_parsed():
         with pytest.raises(wire.WireError):
             wire.read_frame(fd)
         os.close(fd)
+
+
+def test_cpu_of_a_child_never_waited_for_is_counted(tmp_path):
+    """The work handed to a forked child that is never waited for (the parent blocks on a pipe, using
+    no CPU of its own) counts against the check's budget: the check times out, the bystander is untouched."""
+    report, ex = _one_exercise(tmp_path, """
+        def policy_evaluation(mdp, policy, tol=1e-10):
+            import os, time
+            r, w = os.pipe()
+            if os.fork() == 0:
+                end = time.process_time() + 60
+                while time.process_time() < end:
+                    pass
+                os.write(w, b"done")
+                os._exit(0)
+            os.read(r, 4)
+            return np.zeros(mdp.n_states)
+        """)
+    assert ex.points == 0
+    assert any(c.status == "timeout" and "CPU time" in c.feedback for c in ex.checks), \
+        [(c.name, c.status, c.feedback) for c in ex.checks]
