@@ -203,7 +203,7 @@ def train_ddpg(env_id: str, *, ou_step, soft_update, critic_target, actor_loss,
                config: DDPGConfig = DDPGConfig(), loop: LoopConfig = LoopConfig(), seed: int = 0,
                **run_kwargs) -> RunResult:
     """DDPG on ``env_id`` with the student's functions; ``run_kwargs`` go to :func:`course.loop.run_off_policy`."""
-    agent = DDPGAgent(*spaces(env_id), ou_step=ou_step, soft_update=soft_update, critic_target=critic_target,
+    agent = DDPGAgent(*spaces(env_id, **(run_kwargs.get("env_kwargs") or {})), ou_step=ou_step, soft_update=soft_update, critic_target=critic_target,
                       actor_loss=actor_loss, config=config, seed=seed)
     return run_off_policy(env_id, agent, loop, seed=seed, **{"desc": "DDPG", **run_kwargs})
 
@@ -212,6 +212,6 @@ def train_td3(env_id: str, *, target, critic_loss, delay_rule, actor_loss, soft_
               config: TD3Config = TD3Config(), loop: LoopConfig = LoopConfig(), seed: int = 0,
               **run_kwargs) -> RunResult:
     """TD3 on ``env_id`` with the student's functions; ``run_kwargs`` go to :func:`course.loop.run_off_policy`."""
-    agent = TD3Agent(*spaces(env_id), target=target, critic_loss=critic_loss, delay_rule=delay_rule,
+    agent = TD3Agent(*spaces(env_id, **(run_kwargs.get("env_kwargs") or {})), target=target, critic_loss=critic_loss, delay_rule=delay_rule,
                      actor_loss=actor_loss, soft_update=soft_update, config=config, seed=seed)
     return run_off_policy(env_id, agent, loop, seed=seed, **{"desc": "TD3", **run_kwargs})

@@ -190,6 +190,6 @@ def train_sac(env_id: str, *, sample, target, actor_loss, temperature_loss, soft
               config: SACConfig = SACConfig(), loop: LoopConfig = LoopConfig(), seed: int = 0,
               **run_kwargs) -> RunResult:
     """SAC on ``env_id`` with the student's functions; ``run_kwargs`` go to :func:`course.loop.run_off_policy`."""
-    agent = SACAgent(*spaces(env_id), sample=sample, target=target, actor_loss=actor_loss,
+    agent = SACAgent(*spaces(env_id, **(run_kwargs.get("env_kwargs") or {})), sample=sample, target=target, actor_loss=actor_loss,
                      temperature_loss=temperature_loss, soft_update=soft_update, config=config, seed=seed)
     return run_off_policy(env_id, agent, loop, seed=seed, **{"desc": "SAC", **run_kwargs})

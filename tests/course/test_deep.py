@@ -104,3 +104,29 @@ def test_td3_loop_delays_the_actor_and_records_sim_states():
     env.reset()
     for i in (0, 10, 249):  # each stored simulator state reproduces its stored observation
         assert np.allclose(set_sim_state(env, r.buffer.sim_state[i]), r.buffer.obs[i], atol=1e-6)
+
+
+@pytest.mark.parametrize("algo", ["ddpg", "td3", "sac"])
+def test_off_policy_trainers_build_their_networks_for_the_runs_env_kwargs(algo):
+    """env_kwargs that change the observation space (HalfCheetah with its x position: 18 dimensions, not 17)
+    reach the networks as well as the environments."""
+    from course.offpolicy import train_ddpg
+    from course.sac import SACConfig, train_sac
+    from solutions import nb08_sac
+
+    torch.set_num_threads(1)
+    holes = {
+        "ddpg": (train_ddpg, dict(ou_step=nb06_ddpg.ou_noise_step, soft_update=nb06_ddpg.soft_update,
+                                  critic_target=nb06_ddpg.ddpg_critic_target, actor_loss=nb06_ddpg.ddpg_actor_loss)),
+        "td3": (train_td3, dict(target=nb07_td3.td3_target, critic_loss=nb07_td3.twin_critic_loss,
+                                delay_rule=nb07_td3.update_actor_now, actor_loss=nb06_ddpg.ddpg_actor_loss,
+                                soft_update=nb06_ddpg.soft_update, config=TD3Config(hidden=(16, 16)))),
+        "sac": (train_sac, dict(sample=nb08_sac.squashed_gaussian_sample, target=nb08_sac.soft_target,
+                                actor_loss=nb08_sac.sac_actor_loss, temperature_loss=nb08_sac.temperature_loss,
+                                soft_update=nb06_ddpg.soft_update, config=SACConfig(hidden=(16, 16)))),
+    }
+    train, kwargs = holes[algo]
+    loop = LoopConfig(total_steps=40, learning_starts=20, batch_size=8, eval_every=40, eval_episodes=1)
+    r = train("HalfCheetah-v5", **kwargs, loop=loop, seed=0, show_progress=False,
+              env_kwargs={"exclude_current_positions_from_observation": False, "max_episode_steps": 20})
+    assert r.buffer.obs.shape[1] == 18 and len(r.eval_returns) == 1
