@@ -245,6 +245,17 @@ def notebook_course_imports(notebooks: Path = REPO_ROOT / "notebooks") -> dict[s
     return wanted
 
 
+def _importable_from(module, name: str) -> bool:
+    """What ``from module import name`` finds: an attribute, or a submodule not yet imported."""
+    if hasattr(module, name):
+        return True
+    try:
+        importlib.import_module(f"{module.__name__}.{name}")
+    except ImportError:
+        return False
+    return True
+
+
 def course_findings(notebooks: Path = REPO_ROOT / "notebooks") -> list[Finding]:
     try:
         import course
@@ -263,7 +274,7 @@ def course_findings(notebooks: Path = REPO_ROOT / "notebooks") -> list[Finding]:
         except ImportError as err:
             missing.append(f"{module} ({err})")
             continue
-        missing += [f"{module}.{n}" for n in sorted(names) if not hasattr(mod, n)]
+        missing += [f"{module}.{n}" for n in sorted(names) if not _importable_from(mod, n)]
     if missing:
         return [Finding("course package", False, f"the notebooks import what course/ lacks: {', '.join(missing)}",
                         "the notebooks and course/ come from different versions of the course: take both "

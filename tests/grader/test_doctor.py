@@ -83,3 +83,16 @@ def test_check_in_the_notebook_points_to_the_doctor_on_a_clash_only(monkeypatch)
     monkeypatch.setattr(doctor, "installed_versions", lambda: {**RECORDED["recorded_with"], "gymnasium": "0.29.1"})
     text = repr(check("greedy_policy", {"greedy_policy": wrong}))
     assert "gymnasium 0.29.1 is installed; the course pins 1.4.0" in text and "grader doctor" in text
+
+
+def test_the_course_set_up_passes_in_a_fresh_interpreter():
+    """Where nothing has imported course's submodules yet (`from course import tabular_pg` names one),
+    the doctor's course check must pass on the course's own checkout, and the whole doctor exit 0."""
+    import subprocess
+    import sys
+
+    code = ("from grader import doctor; fs = doctor.course_findings(); "
+            "assert all(f.ok for f in fs), [f.detail for f in fs]")
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=doctor.REPO_ROOT, timeout=120)
+    assert subprocess.run([sys.executable, "-m", "grader.cli", "doctor"], cwd=doctor.REPO_ROOT, timeout=300,
+                          capture_output=True).returncode == 0
