@@ -40,14 +40,22 @@ import statistics
 import time
 from dataclasses import dataclass, field
 
+import sys
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import torch
-from stable_baselines3 import A2C, DQN, PPO, TD3
-from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.noise import NormalActionNoise
+
+try:
+    from stable_baselines3 import A2C, DQN, PPO, TD3
+    from stable_baselines3.common.base_class import BaseAlgorithm
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.noise import NormalActionNoise
+except ModuleNotFoundError as err:  # the benchmarks' own extra, not part of the course's set-up
+    sys.exit(f"{Path(sys.argv[0]).name} compares the course with Stable-Baselines3, which is not installed "
+             f"({err.name} is missing): install the bench extra first, `.venv/bin/pip install -e '.[bench]'`")
 
 EVAL_SEED_OFFSET = 10_000
 FINAL_SEED_OFFSET, FINAL_EPISODES = 20_000, 100
