@@ -2,7 +2,11 @@
 
     grader check PATH...            grade files, globs and folders (recursively *.ipynb, *.py) in one
                                     pool of submission x exercise jobs (--jobs, default: all cores);
-                                    --gradebook CSV written as it goes, --resume, --json, --stats
+                                    --gradebook CSV written as it goes, --resume, --json, --stats,
+                                    --similarity (the similarity report of the same files, after it)
+    grader similarity PATH...       which submissions share their answers: per exercise, pairs ranked by
+                                    similarity, and answers close to the reference solution; writes
+                                    similarity.csv and similarity.html in --out (default similarity/)
     grader stats BOOK_OR_JSON       cohort analytics: score distributions, per-check pass rates, the
                                     most frequent failures (--plot PNG)
     grader gradescope NB --out DIR  write DIR/autograder.zip, Gradescope's autograder for notebook NB
@@ -103,6 +107,25 @@ def _cmd_check(args) -> int:
         from grader.stats import cohort_stats, format_stats
 
         print(format_stats(cohort_stats(every)), file=sys.stderr if args.json else sys.stdout)
+    if args.similarity:  # beside the gradebook (grades.csv -> grades.similarity/), else in similarity/
+        out = Path(args.gradebook).with_suffix(".similarity") if args.gradebook else Path("similarity")
+        _similarity(args.paths, args.notebook, out, file=sys.stderr if args.json else sys.stdout)
+    return 0
+
+
+def _similarity(paths, notebook, out: Path, threshold: float | None = None, file=sys.stdout) -> None:
+    from grader.similarity import THRESHOLD, format_summary, similarity_report, write_report
+
+    report = similarity_report(paths, notebook=notebook, threshold=THRESHOLD if threshold is None else threshold)
+    csv_path, html_path = write_report(report, out)
+    print(format_summary(report) + f"similarity report: {html_path} (open it in a browser), {csv_path}", file=file)
+
+
+def _cmd_similarity(args) -> int:
+    if not 0 < args.threshold <= 1:
+        print("grader similarity: --threshold must be in (0, 1]", file=sys.stderr)
+        return 2
+    _similarity(args.paths, args.notebook, Path(args.out), args.threshold)
     return 0
 
 
@@ -215,7 +238,20 @@ def main(argv: list[str] | None = None) -> int:
                    help="multiply every check's time limit by X, on a slow machine (default 1)")
     p.add_argument("--extended", action="store_true",
                    help="also grade the extended tier (checks that train for minutes; off by default)")
+    p.add_argument("--similarity", action="store_true",
+                   help="after the batch, the similarity report of the same files (beside --gradebook: "
+                        "grades.csv -> grades.similarity/; else in similarity/)")
     p.set_defaults(func=_cmd_check)
+    from grader.similarity import THRESHOLD
+
+    p = sub.add_parser("similarity", help="which submissions share their answers (a reason to look, not a verdict)")
+    p.add_argument("paths", nargs="+", help=".ipynb or .py files, globs, or folders (searched recursively)")
+    p.add_argument("--notebook", help="which notebook they answer, e.g. 01_mdp (default: from each file)")
+    p.add_argument("--out", default="similarity", help="folder for similarity.csv and similarity.html "
+                   "(default: similarity/)")
+    p.add_argument("--threshold", type=float, default=THRESHOLD,
+                   help=f"flag pairs at this similarity and above (default {THRESHOLD})")
+    p.set_defaults(func=_cmd_similarity)
     p = sub.add_parser("stats", help="cohort analytics of a batch: scores, pass rates, frequent failures")
     p.add_argument("source", help="a gradebook .csv (its .reports.jsonl beside it), or `grader check --json` output")
     p.add_argument("--plot", metavar="PNG", help="also write a histogram of each exercise's scores")

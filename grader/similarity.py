@@ -1,0 +1,535 @@
+"""Which submissions share their answers: per exercise, the pairs of a cohort whose code is
+similar beyond what the exercise forces, and the submissions close to the reference solution.
+
+Similarity is a reason to look, never a verdict: the report ranks pairs and shows their matching
+lines side by side; the instructor reads them and decides.
+
+How an answer becomes comparable (never executed: parsed with :mod:`ast`, as the grader's
+extraction does):
+
+1. **What is compared.** The exercise's function and the helpers of its cell that it uses
+   (transitively), as :func:`grader.extract.read_submission` found them. A missing, untouched or
+   unparsable exercise is not compared.
+2. **Normalised.** Comments and docstrings go (the stub's docstring is the course's text, not the
+   student's); every name the answer binds -- parameters, locals, loop variables, its helpers --
+   becomes ``V``, so renaming hides nothing; names it does not bind (``torch``, ``np``, builtins,
+   attributes such as ``batch.reward``) stay, since a copier cannot rename them without breaking
+   the code, and they tell independent answers apart.
+3. **Reordering undone.** In every block, statements are put in one canonical order that keeps
+   each statement after those it depends on (a name one writes and the other reads or writes, a
+   method call on a name counting as a write; a ``return``/``raise``/``break`` as a barrier) and
+   breaks ties by the statements' normalised text: two orders of independent statements give one
+   text. Winnowing alone is order sensitive at every statement boundary, and short statements are
+   shorter than a fingerprint.
+4. **Fingerprinted** by copydetect (the winnowing of MOSS, Schleimer et al. 2003): every ``K``-gram
+   of the normalised text, whitespace removed (window 1: an answer is a few hundred characters, so
+   every k-gram is kept, and with Python's salted ``hash`` that keeps a report reproducible).
+   The stub's own fingerprints (its signature) are boilerplate, and so, between students, is a
+   fingerprint that most of a cohort of at least ``COMMON_MIN`` answers share (MOSS's ``-m``): what
+   the exercise forces. The reference solution is compared without the latter, so that a leaked
+   solution shows even when half the cohort has it.
+5. **Scored.** A pair's similarity is the larger of the two shares: of A's fingerprinted text, how
+   much is covered by fingerprints found in B, and the other way round (a copier who adds code to
+   a copy is still found). A pair is flagged at ``THRESHOLD`` and above, if the text it shares is at
+   least ``MIN_SHARED`` characters of normalised code: a one-line answer is what everyone writes,
+   and is reported as too short to tell.
+"""
+
+from __future__ import annotations
+
+import ast
+import copy
+import csv
+import html
+import re
+from collections import Counter, defaultdict
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+# copydetect is imported where it is used: its package imports matplotlib.pyplot and jinja2 (a second),
+# which every `grader` command would pay for, since the CLI reads THRESHOLD from here.
+
+REFERENCE = "<reference solution>"  # the pseudo-submission of solutions/
+K = 20  # characters of normalised code (whitespace removed) per fingerprint
+THRESHOLD = 0.9  # similarity at and above which a pair is flagged
+MIN_SHARED = 60  # characters of normalised code a flagged pair must share
+COMMON_SHARE = 0.5  # between students, a fingerprint in more than this share of a cohort's answers is forced
+COMMON_MIN = 10  # ... counted only in a cohort of at least this many answers
+FLOOR = 0.3  # pairs below this similarity are left out of the report's tables
+
+
+# ----------------------------------------------------------------------------- normalisation
+@dataclass(frozen=True)
+class Unit:
+    """One statement (or a compound statement's header) of normalised code."""
+
+    text: str  # normalised, whitespace removed
+    lines: tuple[int, int]  # first and last line of the listing it comes from (1-based)
+
+
+def exercise_code(source: str, name: str) -> str:
+    """The function ``name`` of ``source`` and the top-level helpers it uses, transitively, in
+    their order in ``source``: the listing an answer is compared on."""
+    tree = ast.parse(source)
+    defs = {n.name: n for n in tree.body if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef))}
+    consts = {t.id: n for n in tree.body if isinstance(n, (ast.Assign, ast.AnnAssign))
+              for t in (n.targets if isinstance(n, ast.Assign) else [n.target]) if isinstance(t, ast.Name)}
+    top = {**consts, **defs}
+    keep, todo = set(), [name]
+    while todo:
+        node = top.get(todo.pop())
+        if node is None or id(node) in keep:
+            continue
+        keep.add(id(node))
+        todo.extend(n.id for n in ast.walk(node) if isinstance(n, ast.Name) and n.id in top)
+    lines = source.split("\n")
+    spans = [(min([n.lineno] + [d.lineno for d in getattr(n, "decorator_list", [])]), n.end_lineno)
+             for n in tree.body if id(n) in keep]
+    return "\n".join("\n".join(lines[a - 1:b]) for a, b in spans) + "\n"
+
+
+def _bound_names(tree: ast.AST) -> set[str]:
+    """Every name the code binds: parameters, assignment and loop targets, defs, handlers."""
+    names: set[str] = set()
+    for n in ast.walk(tree):
+        if isinstance(n, ast.Name) and isinstance(n.ctx, (ast.Store, ast.Del)):
+            names.add(n.id)
+        elif isinstance(n, ast.arg):
+            names.add(n.arg)
+        elif isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            names.add(n.name)
+        elif isinstance(n, ast.ExceptHandler) and n.name:
+            names.add(n.name)
+        elif isinstance(n, ast.alias) and n.asname:
+            names.add(n.asname)
+    return names
+
+
+class _Rename(ast.NodeTransformer):
+    """Bound names -> ``V``, string constants kept, docstrings dropped."""
+
+    def __init__(self, bound: set[str]):
+        self.bound = bound
+
+    def visit_Name(self, node: ast.Name) -> ast.Name:
+        return ast.Name("V", node.ctx) if node.id in self.bound else node
+
+    def visit_arg(self, node: ast.arg) -> ast.arg:
+        node.arg, node.annotation = "V", None
+        return node
+
+    def _body(self, node):
+        body = node.body
+        if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant) \
+                and isinstance(body[0].value.value, str):
+            node.body = body[1:] or [ast.Pass()]
+        node.name, node.decorator_list = "V", node.decorator_list
+        if hasattr(node, "returns"):
+            node.returns = None
+        return self.generic_visit(node)
+
+    visit_FunctionDef = visit_AsyncFunctionDef = visit_ClassDef = _body
+
+
+_BODIES = ("body", "orelse", "finalbody")
+_BARRIERS = (ast.Return, ast.Raise, ast.Break, ast.Continue, ast.Yield, ast.YieldFrom, ast.Global,
+             ast.Nonlocal, ast.Await)
+
+
+def _squash(text: str) -> str:
+    return re.sub(r"\s+", "", text)
+
+
+def _key(stmt: ast.stmt, bound: set[str]) -> str:
+    """``stmt``'s normalised text, whatever its names (the tie-break of the canonical order)."""
+    return _squash(ast.unparse(_Rename(bound).visit(copy.deepcopy(stmt))))
+
+
+def _effects(stmt: ast.stmt, bound: set[str]) -> tuple[set[str], set[str], bool]:
+    """Names ``stmt`` reads, names it writes (a subscript or attribute assignment, or a method call,
+    on a name the code binds writes that name: ``np.sum(x)`` writes nothing, ``x.add_(y)`` writes
+    x), and whether it is a barrier (control leaves the block)."""
+    reads, writes, barrier = set(), set(), False
+    for n in ast.walk(stmt):
+        if isinstance(n, ast.Name):
+            (writes if isinstance(n.ctx, (ast.Store, ast.Del)) else reads).add(n.id)
+        elif isinstance(n, (ast.Attribute, ast.Subscript)) and isinstance(n.ctx, (ast.Store, ast.Del)) \
+                or isinstance(n, ast.Call) and isinstance(n.func, ast.Attribute):
+            base = n.func if isinstance(n, ast.Call) else n
+            while isinstance(base, (ast.Attribute, ast.Subscript, ast.Call)):
+                base = base.func if isinstance(base, ast.Call) else base.value
+            if isinstance(base, ast.Name) and base.id in bound:
+                writes.add(base.id)
+        elif isinstance(n, ast.AugAssign) and isinstance(n.target, ast.Name):
+            reads.add(n.target.id)
+        barrier |= isinstance(n, _BARRIERS)
+    return reads, writes, barrier
+
+
+def _canonical(body: list[ast.stmt], bound: set[str]) -> list[ast.stmt]:
+    """``body`` (each nested block first) in the canonical order: a topological order of its
+    dependencies (on the code's own names, ``bound``), ties broken by normalised text."""
+    for stmt in body:
+        for attr in _BODIES:
+            block = getattr(stmt, attr, None)
+            if isinstance(block, list) and block and isinstance(block[0], ast.stmt):
+                setattr(stmt, attr, _canonical(block, bound))
+        for handler in getattr(stmt, "handlers", []):
+            handler.body = _canonical(handler.body, bound)
+    effects = [_effects(s, bound) for s in body]
+    after: dict[int, set[int]] = {j: set() for j in range(len(body))}
+    for j, (rj, wj, bj) in enumerate(effects):
+        for i in range(j):
+            ri, wi, bi = effects[i]
+            if bi or bj or wi & (rj | wj) or wj & ri:
+                after[j].add(i)
+    keys = [_key(s, bound) for s in body]
+    order: list[int] = []
+    while len(order) < len(body):
+        ready = [j for j in range(len(body)) if j not in order and after[j] <= set(order)]
+        order.append(min(ready, key=lambda j: (keys[j], j)))
+    return [body[j] for j in order]
+
+
+def _header(stmt: ast.stmt) -> str:
+    """A compound statement's first line: the statement with empty blocks, blocks dropped."""
+    shell = copy.copy(stmt)
+    for attr in _BODIES:
+        if isinstance(getattr(shell, attr, None), list):
+            setattr(shell, attr, [ast.Pass()] if attr == "body" else [])
+    if hasattr(shell, "handlers"):
+        shell.handlers = []
+    return _squash(" ".join(ast.unparse(shell).split("\n")[:-1]))
+
+
+def _units(body: list[ast.stmt], spans: dict[int, tuple[int, int]]) -> list[Unit]:
+    out = []
+    for stmt in body:
+        first, last = spans.get(id(stmt), (0, -1))  # (0, -1): a node of the normaliser's own
+        blocks = [(attr, getattr(stmt, attr)) for attr in _BODIES if getattr(stmt, attr, None)]
+        if not blocks or not isinstance(blocks[0][1][0], ast.stmt):
+            out.append(Unit(_squash(ast.unparse(stmt)), (first, last)))
+            continue
+        out.append(Unit(_header(stmt), (first, max(first, last))))
+        out.extend(_units(stmt.body, spans))
+        for handler in getattr(stmt, "handlers", []):
+            out.append(Unit(_header(handler), (spans[id(handler)][0],) * 2))
+            out.extend(_units(handler.body, spans))
+        for attr, block in blocks[1:]:
+            out.append(Unit(f"{attr}:", (0, -1)))  # `else:` / `finally:`: no line of its own in ast
+            out.extend(_units(block, spans))
+    return out
+
+
+def normalise(code: str) -> list[Unit]:
+    """``code`` (a listing from :func:`exercise_code`) as normalised units in canonical order,
+    the exercise function's first; raises SyntaxError."""
+    tree = ast.parse(code)
+    spans = {id(n): (min([n.lineno] + [d.lineno for d in getattr(n, "decorator_list", [])]),
+                     # a compound statement's header ends before its first statement (a docstring, still)
+                     n.body[0].lineno - 1 if isinstance(getattr(n, "body", None), list) and n.body else n.end_lineno)
+             for n in ast.walk(tree) if isinstance(n, (ast.stmt, ast.ExceptHandler))}
+    bound = _bound_names(tree)
+    ordered = _canonical(tree.body[:1], bound) + _canonical(tree.body[1:], bound)
+    return _units([_Rename(bound).visit(n) for n in ordered], spans)
+
+
+# ----------------------------------------------------------------------------- fingerprints
+@dataclass
+class Answer:
+    """One submission's answer to one exercise, fingerprinted."""
+
+    submission: str  # the file's path, or REFERENCE
+    student: str
+    code: str  # the listing shown in the report
+    units: list[Unit]
+    owner: np.ndarray  # (len(doc),) int: the unit each character of the normalised text comes from
+    prints: dict  # fingerprint hash -> [positions in the normalised text], boilerplate removed
+    distinct: dict = field(default_factory=dict)  # the same, less the cohort's common fingerprints
+
+    @property
+    def size(self) -> int:
+        return len(self.owner)
+
+
+def fingerprint(submission: str, student: str, code: str, boilerplate: frozenset = frozenset()) -> Answer:
+    """``code`` normalised and fingerprinted, less the ``boilerplate`` fingerprints."""
+    from copydetect.utils import get_document_fingerprints
+
+    units = normalise(code)
+    doc = "".join(u.text for u in units)
+    owner = np.repeat(np.arange(len(units)), [len(u.text) for u in units])
+    _, prints = get_document_fingerprints(doc, K, 1) if len(doc) >= K else (set(), {})
+    prints = {h: i for h, i in prints.items() if h not in boilerplate}
+    return Answer(submission, student, code, units, owner, prints, prints)
+
+
+def boilerplate_of(stub_code: str) -> frozenset:
+    """The fingerprints of an exercise's stub: text every answer starts from."""
+    return frozenset(fingerprint("", "", stub_code).prints)
+
+
+def discount_common(answers: list[Answer]) -> None:
+    """Between students, drop the fingerprints that more than COMMON_SHARE of a cohort of at
+    least COMMON_MIN answers share: what the exercise forces (MOSS's ``-m``)."""
+    if len(answers) < COMMON_MIN:
+        return
+    counts = Counter(h for a in answers for h in a.prints)
+    common = {h for h, n in counts.items() if n > COMMON_SHARE * len(answers)}
+    for a in answers:
+        a.distinct = {h: i for h, i in a.prints.items() if h not in common}
+
+
+def _coverage(positions: np.ndarray, size: int) -> np.ndarray:
+    """(size,) bool: the characters covered by the k-grams that start at ``positions``."""
+    covered = np.zeros(size + K, dtype=bool)
+    for offset in range(K):
+        covered[positions + offset] = True
+    return covered[:size]
+
+
+def _positions(prints: dict) -> np.ndarray:
+    return np.concatenate([np.asarray(v) for v in prints.values()]) if prints else np.zeros(0, dtype=int)
+
+
+@dataclass(frozen=True)
+class Pair:
+    exercise: str
+    a: Answer
+    b: Answer
+    similarity: float  # max(share_a, share_b)
+    share_a: float  # of A's fingerprinted text, the part found in B
+    share_b: float
+    shared: int  # characters of normalised code in the matches (the smaller side's count)
+    lines_a: tuple[int, ...]  # listing lines of A in a match
+    lines_b: tuple[int, ...]
+    flagged: bool  # similarity at or above the report's threshold, and at least MIN_SHARED shared
+
+
+def compare(exercise: str, a: Answer, b: Answer, threshold: float = THRESHOLD) -> Pair:
+    from copydetect.utils import find_fingerprint_overlap
+
+    pa, pb = (a.prints, b.prints) if REFERENCE in (a.submission, b.submission) else (a.distinct, b.distinct)
+    if not pa or not pb or pa.keys().isdisjoint(pb.keys()):
+        return Pair(exercise, a, b, 0.0, 0.0, 0.0, 0, (), (), False)
+    ia, ib = find_fingerprint_overlap(set(pa), set(pb), pa, pb)
+    shares, lines, shared = [], [], []
+    for ans, prints, idx in ((a, pa, ia), (b, pb, ib)):
+        whole = _coverage(_positions(prints), ans.size)
+        match = _coverage(idx, ans.size)
+        shares.append(match.sum() / max(whole.sum(), 1))
+        shared.append(int(match.sum()))
+        lines.append(_matching_lines(ans, match))
+    similarity = float(max(shares))
+    return Pair(exercise, a, b, similarity, float(shares[0]), float(shares[1]), min(shared), *lines,
+                similarity >= threshold and min(shared) >= MIN_SHARED)
+
+
+def _matching_lines(ans: Answer, match: np.ndarray) -> tuple[int, ...]:
+    """Listing lines of the units at least half of whose normalised text is in a match."""
+    hit = np.bincount(ans.owner[match], minlength=len(ans.units))
+    out: set[int] = set()
+    for u, n in zip(ans.units, hit):
+        if u.text and n * 2 >= len(u.text):
+            out.update(range(u.lines[0], u.lines[1] + 1))
+    return tuple(sorted(out))
+
+
+# ----------------------------------------------------------------------------- a cohort
+@dataclass
+class Report:
+    """Per exercise ("notebook exercise"), every compared pair at or above ``floor``, most similar
+    first; the reference solution is the pseudo-submission REFERENCE."""
+
+    pairs: dict[str, list[Pair]]
+    answers: dict[str, int]  # how many students' answers were compared
+    short: dict[str, bool]  # the reference answer itself is shorter than MIN_SHARED: too short to tell
+    threshold: float = THRESHOLD
+    skipped: list[str] = field(default_factory=list)  # files and answers not compared, and why
+
+    def flagged(self, key: str) -> list[Pair]:
+        return [p for p in self.pairs[key] if p.flagged]
+
+
+def reference_answers(suite) -> dict[str, tuple[Answer, frozenset]]:
+    """Per exercise of ``suite``: the reference solution fingerprinted, and its stub's fingerprints
+    (the boilerplate of every answer)."""
+    from grader.build import solution_sources, stub_from_solution
+
+    out = {}
+    for name, src in solution_sources(suite).items():
+        stub = boilerplate_of(stub_from_solution(src))
+        out[name] = fingerprint(REFERENCE, REFERENCE, exercise_code(src, name), stub), stub
+    return out
+
+
+def similarity_report(paths: Iterable[str], notebook: str | None = None, threshold: float = THRESHOLD,
+                      floor: float = FLOOR) -> Report:
+    """Discover ``paths`` as ``grader check`` does (:func:`grader.batch.plan`), then compare every
+    exercise's answers with each other and with the reference solution."""
+    from grader.batch import plan
+    from grader.extract import Status, SubmissionError, read_submission
+
+    batch = plan(paths, notebook=notebook)
+    skipped = list(batch.messages)
+    answers: dict[str, list[Answer]] = defaultdict(list)
+    refs: dict[str, tuple[Answer, frozenset]] = {}
+    for item in batch.items:
+        if item.suite is None:
+            skipped.append(f"{item.path}: cannot tell which notebook this answers (name it, or pass --notebook)")
+            continue
+        nb = item.suite.notebook
+        if f"{nb} {item.suite.exercises[0]}" not in refs:
+            refs.update({f"{nb} {name}": r for name, r in reference_answers(item.suite).items()})
+        try:
+            sub = read_submission(item.path, item.suite.exercises)
+        except SubmissionError as err:
+            skipped.append(str(err))
+            continue
+        for name, ex in sub.exercises.items():
+            key = f"{nb} {name}"
+            if ex.status is not Status.FOUND:
+                continue
+            try:
+                answers[key].append(fingerprint(str(item.path), item.student, exercise_code(ex.source, name),
+                                                refs[key][1]))
+            except (SyntaxError, RecursionError, ValueError) as err:
+                skipped.append(f"{item.path}: {name} not compared ({type(err).__name__}: {err})")
+    return compare_cohort(answers, {k: r for k, (r, _) in refs.items() if k in answers}, threshold, floor, skipped)
+
+
+def compare_cohort(answers: dict[str, list[Answer]], refs: dict[str, Answer], threshold: float = THRESHOLD,
+                   floor: float = FLOOR, skipped: list[str] | None = None) -> Report:
+    """Every pair of each exercise's answers, and each answer with the reference (``refs``)."""
+    pairs, counts, short = {}, {}, {}
+    for key, group in answers.items():
+        discount_common(group)
+        found = [compare(key, a, b, threshold) for i, a in enumerate(group) for b in group[i + 1:]]
+        if key in refs:
+            found += [compare(key, a, refs[key], threshold) for a in group]
+        pairs[key] = sorted((p for p in found if p.similarity >= floor),
+                            key=lambda p: (-p.similarity, -p.shared, p.a.submission, p.b.submission))
+        counts[key] = len(group)
+        short[key] = key in refs and _coverage(_positions(refs[key].prints), refs[key].size).sum() < MIN_SHARED
+    return Report(pairs, counts, short, threshold, skipped or [])
+
+
+# ----------------------------------------------------------------------------- the report's three forms
+COLUMNS = ("exercise", "submission_a", "student_a", "submission_b", "student_b", "similarity", "share_a", "share_b",
+           "shared_chars", "flagged", "lines_a", "lines_b")
+_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f]")
+
+
+def terminal_safe(text: str) -> str:
+    """``text`` without control characters: a file name is the student's, and may hold escapes."""
+    return _CONTROL.sub("?", text)
+
+
+def _cell(value) -> str:
+    """A CSV cell a spreadsheet will not run: a formula's first character gets a leading quote."""
+    text = str(value)
+    return "'" + text if text[:1] in ("=", "+", "-", "@", "\t", "\r") else text
+
+
+def _spans(lines: tuple[int, ...]) -> str:
+    """(1, 2, 3, 7) -> "1-3 7"."""
+    runs: list[list[int]] = []
+    for n in lines:
+        if runs and n == runs[-1][-1] + 1:
+            runs[-1].append(n)
+        else:
+            runs.append([n])
+    return " ".join(f"{r[0]}-{r[-1]}" if len(r) > 1 else str(r[0]) for r in runs)
+
+
+def write_csv(report: Report, path: Path) -> Path:
+    with open(path, "w", newline="", encoding="utf-8") as f:
+        out = csv.writer(f)
+        out.writerow(COLUMNS)
+        for key, pairs in report.pairs.items():
+            for p in pairs:
+                out.writerow([_cell(v) for v in (
+                    key, p.a.submission, p.a.student, p.b.submission, p.b.student, f"{p.similarity:.3f}",
+                    f"{p.share_a:.3f}", f"{p.share_b:.3f}", p.shared, int(p.flagged), _spans(p.lines_a),
+                    _spans(p.lines_b))])
+    return path
+
+
+_STYLE = """
+body { font-family: sans-serif; margin: 1.5em; } table { border-collapse: collapse; }
+td, th { border: 1px solid #ccc; padding: 2px 8px; text-align: left; } .flag td { background: #fde2e2; }
+.pair { display: grid; grid-template-columns: 1fr 1fr; gap: 1em; margin: 1em 0 2em; }
+.pane { border: 1px solid #999; overflow-x: auto; } .pane h4 { margin: 0; padding: 4px; background: #eee; }
+pre { margin: 0; font-size: 12px; } pre span { display: block; } pre .match { background: #ffe08a; }
+.note { color: #555; max-width: 60em; }
+"""
+
+
+def _pane(answer: Answer, lines: tuple[int, ...]) -> str:
+    hit = set(lines)
+    rows = "".join(f'<span class="{"match" if n in hit else "line"}">{n:3d}  {html.escape(line)}</span>'
+                   for n, line in enumerate(answer.code.rstrip("\n").split("\n"), start=1))
+    return (f'<div class="pane"><h4>{html.escape(answer.student)} &mdash; {html.escape(answer.submission)}</h4>'
+            f"<pre>{rows}</pre></div>")
+
+
+def write_html(report: Report, path: Path, side_by_side: int = 50) -> Path:
+    """The ranked table of each exercise, and its ``side_by_side`` most similar flagged pairs with
+    their listings, matching lines highlighted. Every string from a submission is escaped."""
+    parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>Similarity report</title>"
+             f"<style>{_STYLE}</style></head><body><h1>Similarity report</h1>",
+             f"<p class='note'>Similarity is a reason to look, not a verdict. Per exercise, pairs of answers ranked "
+             f"by the share of one answer's normalised code found in the other (names the answer binds "
+             f"renamed, comments and docstrings dropped, independent statements in one order; the stub's "
+             f"signature and, between students, what most of the cohort writes do not count). Flagged: "
+             f"similarity {report.threshold:.2f} or more, sharing at least {MIN_SHARED} characters of normalised code. "
+             f"{html.escape(REFERENCE)} is the course's solution: a leaked solution shows there.</p>"]
+    for key, pairs in report.pairs.items():
+        flagged = [p for p in pairs if p.flagged]
+        anchor = html.escape(key.replace(" ", "-"))
+        parts.append(f"<h2 id='{anchor}'>{html.escape(key)}</h2><p>{report.answers[key]} answers compared; "
+                     f"{len(flagged)} pairs flagged"
+                     + ("; the answer is too short to tell a copy from what everyone writes" if report.short[key]
+                        else "") + ".</p>")
+        if not pairs:
+            continue
+        rows = "".join(
+            f"<tr class='{'flag' if p.flagged else ''}'><td>{i}</td><td>{html.escape(p.a.student)}</td>"
+            f"<td>{html.escape(p.b.student)}</td><td>{p.similarity:.2f}</td><td>{p.share_a:.2f} / {p.share_b:.2f}"
+            f"</td><td>{p.shared}</td><td>{'yes' if p.flagged else ''}</td></tr>"
+            for i, p in enumerate(pairs[:200], start=1))
+        parts.append("<table><tr><th>#</th><th>A</th><th>B</th><th>similarity</th><th>share of A / of B</th>"
+                     f"<th>shared characters</th><th>flagged</th></tr>{rows}</table>")
+        for i, p in enumerate(flagged[:side_by_side], start=1):
+            parts.append(f"<h3>{html.escape(key)} #{i}: {html.escape(p.a.student)} ~ {html.escape(p.b.student)}, "
+                         f"{p.similarity:.2f}</h3><div class='pair'>{_pane(p.a, p.lines_a)}{_pane(p.b, p.lines_b)}</div>")
+    if report.skipped:
+        parts.append("<h2>Not compared</h2><ul>" + "".join(f"<li>{html.escape(s)}</li>" for s in report.skipped)
+                     + "</ul>")
+    Path(path).write_text("".join(parts) + "</body></html>\n", encoding="utf-8")
+    return Path(path)
+
+
+def write_report(report: Report, out: Path) -> tuple[Path, Path]:
+    """``out/similarity.csv`` and ``out/similarity.html``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    return write_csv(report, out / "similarity.csv"), write_html(report, out / "similarity.html")
+
+
+def format_summary(report: Report, top: int = 3) -> str:
+    """Per exercise: answers compared, pairs flagged, and the ``top`` most similar flagged pairs."""
+    lines = []
+    for key, pairs in report.pairs.items():
+        flagged = [p for p in pairs if p.flagged]
+        ref = sum(REFERENCE in (p.a.submission, p.b.submission) for p in flagged)
+        note = " (too short to tell)" if report.short[key] else ""
+        lines.append(f"{key}: {report.answers[key]} answers, {len(flagged)} pairs flagged"
+                     f" ({ref} with the reference solution){note}")
+        lines += [f"    {p.similarity:.2f}  {terminal_safe(p.a.student)} ~ {terminal_safe(p.b.student)}"
+                  for p in flagged[:top]]
+    lines += [f"not compared: {terminal_safe(s)}" for s in report.skipped]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,222 @@
+"""The similarity report ranks planted copies above independent answers.
+
+The cohort: every correct alternative of test_buggy_answers.py's ``CORRECT`` (notebooks 01-10) is
+an independent student, and so is the reference solution; each keeps the stub's docstring, as a
+student does. Planted on them: copies with their local variables renamed and comments of their
+own (``ren``), the same of the reference solution (``leak``), copies with independent statements
+swapped (``swap``) and a copy with a helper inlined (``inline``, of an independent ``helper``
+student).
+"""
+
+import ast
+import csv
+import itertools
+import textwrap
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from grader import build, similarity
+from grader.cli import main
+from grader.registry import load_suite
+from test_buggy_answers import CORRECT, PRELUDES
+
+# (notebook, exercise, alternative (an index into that exercise's CORRECT, or "ref"), statements swapped)
+SWAPS = [
+    ("03_dqn", "double_dqn_target", 0, (1, 2)),
+    ("03_dqn", "prioritized_sampling", 0, (1, 2)),
+    ("08_sac", "squashed_gaussian_sample", 1, (1, 2)),
+    ("09_a2c_gae", "gae_advantages", 0, (2, 3)),
+    ("09_a2c_gae", "a2c_loss", "ref", (1, 2)),
+    ("08_sac", "squashed_gaussian_sample", "ref", (3, 4)),
+]
+HELPER = '''
+def _smoothed_action(mu, eps, noise_std, noise_clip, low, high):
+    noise = torch.maximum(torch.minimum(noise_std * eps, noise_clip), -noise_clip)
+    return torch.maximum(torch.minimum(mu + noise, high), low)
+
+
+def td3_target(batch, target_actor, target_critic, gamma, eps, noise_std, noise_clip, action_low, action_high):
+    mu = target_actor(batch.next_obs).detach()
+    a = _smoothed_action(mu, eps, noise_std, noise_clip, action_low, action_high)
+    values = torch.stack(target_critic(batch.next_obs, a), dim=0).detach()
+    alive = (batch.terminated < 0.5).float()
+    return batch.reward + alive * gamma * values.min(dim=0).values
+'''
+INLINED = '''
+def td3_target(batch, target_actor, target_critic, gamma, eps, noise_std, noise_clip, action_low, action_high):
+    # smooth the target action (inlined: my own helper was not needed)
+    m = target_actor(batch.next_obs).detach()
+    n = torch.maximum(torch.minimum(noise_std * eps, noise_clip), -noise_clip)
+    act = torch.maximum(torch.minimum(m + n, action_high), action_low)
+    qs = torch.stack(target_critic(batch.next_obs, act), dim=0).detach()
+    not_done = (batch.terminated < 0.5).float()
+    return batch.reward + not_done * gamma * qs.min(dim=0).values  # clipped double Q
+'''
+
+
+class _Rename(ast.NodeTransformer):
+    """What a copier does: every local variable and helper renamed; the signature kept (the grader
+    calls the function with the stub's parameter names)."""
+
+    def __init__(self, params: set[str]):
+        self.params = params
+
+    def visit_Name(self, node):
+        if node.id in self.locals:
+            node.id = f"my_{node.id.lower()}_{len(node.id)}"
+        return node
+
+    def visit_Module(self, node):
+        self.locals = {n.id for n in ast.walk(node) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Store)}
+        self.locals |= {n.name for n in node.body[:-1] if isinstance(n, ast.FunctionDef)}  # helpers
+        self.locals -= self.params
+        return self.generic_visit(node)
+
+
+def _renamed(source: str, exercise: str) -> str:
+    """``source`` with its locals renamed and comments of the copier's own between its lines."""
+    tree = ast.parse(source)
+    fn = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == exercise)
+    tree = _Rename({a.arg for a in fn.args.args}).visit(tree)
+    lines = ast.unparse(tree).split("\n")
+    out = []
+    for i, line in enumerate(lines):
+        indent = line[:len(line) - len(line.lstrip())]
+        if i % 2 and line.strip() and not line.strip().startswith(("def ", "@", "else", "elif", "except")):
+            out.append(f"{indent}# step {i}: what this line does, in the copier's words")
+        out.append(line)
+    return "\n".join(out) + "\n"
+
+
+def _swapped(source: str, exercise: str, i: int, j: int) -> str:
+    tree = ast.parse(source)
+    fn = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == exercise)
+    body = fn.body[0].body if isinstance(fn.body[0], ast.With) and len(fn.body) == 1 else fn.body
+    body[i], body[j] = body[j], body[i]
+    return ast.unparse(tree) + "\n"
+
+
+def _with_docstring(source: str, exercise: str, reference: str) -> str:
+    """``source`` with the stub's docstring in ``exercise``, as a student's answer keeps it."""
+    doc = ast.get_docstring(next(n for n in ast.parse(reference).body if isinstance(n, ast.FunctionDef)),
+                            clean=False)
+    tree = ast.parse(source)
+    fn = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == exercise)
+    lines = source.split("\n")
+    indent = " " * fn.body[0].col_offset
+    at = fn.body[0].lineno - 1
+    return "\n".join(lines[:at] + [f'{indent}"""{doc}"""'] + lines[at:])
+
+
+def _strip_docstring(source: str) -> str:
+    tree = ast.parse(source)
+    for fn in tree.body:
+        if isinstance(fn, ast.FunctionDef) and ast.get_docstring(fn) is not None:
+            fn.body = fn.body[1:]
+    return ast.unparse(tree) + "\n"
+
+
+def _build_cohort(root: Path) -> dict[str, str]:
+    """Write the cohort into ``root``; returns each student's kind, by student name."""
+    answers: dict[tuple[str, str, object], str] = {}  # (notebook, exercise, alternative) -> source
+    for notebook, exercise, source in CORRECT:
+        n = sum(1 for key in answers if key[:2] == (notebook, exercise))
+        answers[notebook, exercise, n] = textwrap.dedent(source)
+    refs = {}
+    for notebook in sorted({nb for nb, _, _ in CORRECT}):
+        suite = load_suite("nb" + notebook)
+        for name, src in build.solution_sources(suite).items():
+            refs[notebook, name] = src
+            answers[notebook, name, "ref"] = _strip_docstring(src)
+    files: dict[tuple[str, str], dict[str, str]] = {}  # (notebook, student) -> exercise -> source
+    kinds = {}
+
+    def add(notebook, student, kind, exercise, source):
+        src = _with_docstring(source, exercise, refs[notebook, exercise])
+        files.setdefault((notebook, student), {})[exercise] = src
+        kinds[student] = kind
+
+    for (notebook, exercise, alt), source in answers.items():
+        if alt != "ref":
+            add(notebook, f"alt{alt}", "independent", exercise, source)
+        add(notebook, "leak" if alt == "ref" else f"ren{alt}", "copy", exercise, _renamed(source, exercise))
+    for k, (notebook, exercise, alt, (i, j)) in enumerate(SWAPS):
+        add(notebook, f"swap{k}", "copy", exercise, _swapped(answers[notebook, exercise, alt], exercise, i, j))
+    add("07_td3", "helper", "independent", "td3_target", HELPER)
+    add("07_td3", "inline", "copy", "td3_target", INLINED)
+    for (notebook, student), exercises in files.items():
+        text = PRELUDES[notebook] + "\n\n".join(exercises.values())
+        if (notebook, student) == ("01_mdp", "leak"):  # one notebook among the .py files
+            path = build.NOTEBOOKS_DIR / "01_mdp.ipynb"
+            nb = nbformat.read(path, as_version=4)
+            for name, cell in build.exercise_cells(nb, tuple(exercises)).items():
+                nb.cells[cell].source = exercises[name]
+            nbformat.write(nb, root / f"01_mdp-{student}.ipynb")
+        else:
+            (root / f"{notebook}-{student}.py").write_text(text)
+    return kinds
+
+
+def _planted(pair) -> bool:
+    """A copy with its original: ren<i>/alt<i>, leak/reference, swap<k>/its source, inline/helper."""
+    a, b = sorted([pair.a.student, pair.b.student])
+    ex = pair.exercise.split(" ")[1]
+    if (a, b) == (similarity.REFERENCE, "leak") or (a, b) == ("helper", "inline"):
+        return True
+    if a.startswith("alt") and b == "ren" + a[3:]:
+        return True
+    for k, (_, exercise, alt, _) in enumerate(SWAPS):
+        if exercise == ex and "swap" + str(k) in (a, b):
+            return {a, b} - {"swap" + str(k)} == {similarity.REFERENCE if alt == "ref" else f"alt{alt}"}
+    return False
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    root = tmp_path_factory.mktemp("cohort")
+    kinds = _build_cohort(root)
+    return similarity.similarity_report([str(root)], floor=0.0), kinds, root
+
+
+def _classes(rep, kinds):
+    """Every pair of the report: planted (a copy and its original) or independent (two independent
+    answers: alternatives, the helper student, the reference solution); pairs of two copies, or of a
+    copy and something it was not copied from, are neither."""
+    planted, independent = [], []
+    independent_kind = lambda s: s == similarity.REFERENCE or kinds[s] == "independent"  # noqa: E731
+    for key, pairs in rep.pairs.items():
+        for p in pairs:
+            if _planted(p):
+                planted.append(p)
+            elif independent_kind(p.a.student) and independent_kind(p.b.student):
+                independent.append(p)
+    return planted, independent
+
+
+def test_every_planted_copy_ranks_above_every_independent_pair(report):
+    rep, kinds, _ = report
+    planted, independent = _classes(rep, kinds)
+    long_enough = [p for p in planted if not rep.short[p.exercise]]
+    assert len(long_enough) >= 60 and len(independent) >= 30, (len(long_enough), len(independent))
+    worst = min(long_enough, key=lambda p: p.similarity)
+    best = max(independent, key=lambda p: p.similarity)
+    assert worst.similarity > best.similarity, (
+        f"a planted copy ({worst.exercise}: {worst.a.student} ~ {worst.b.student}, {worst.similarity:.2f}) ranks "
+        f"below an independent pair ({best.exercise}: {best.a.student} ~ {best.b.student}, {best.similarity:.2f})")
+    flagged_planted = [p for p in long_enough if p.flagged]
+    flagged_independent = [p for p in independent if p.flagged]
+    assert len(flagged_planted) == len(long_enough), [
+        (p.exercise, p.a.student, p.b.student, round(p.similarity, 2), p.shared) for p in long_enough if not p.flagged]
+    assert not flagged_independent
+    print(f"\nat the default threshold ({similarity.THRESHOLD}, >= {similarity.MIN_SHARED} shared characters): "
+          f"recall {len(flagged_planted)}/{len(long_enough)}, precision {len(flagged_planted)}/"
+          f"{len(flagged_planted) + len(flagged_independent)}; lowest planted {worst.similarity:.2f}, "
+          f"highest independent {best.similarity:.2f}")
+
+
+def test_a_one_line_answer_is_too_short_to_tell(report):
+    rep, kinds, _ = report
+    assert rep.short["07_td3 update_actor_now"] and not rep.short["07_td3 td3_target"]
+    assert not rep.flagged("07_td3 update_actor_now")  # the copies are there, but everyone writes that line
