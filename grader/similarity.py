@@ -47,8 +47,6 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 # copydetect is imported where it is used: its package imports matplotlib.pyplot and jinja2 (a second),
 # which every `grader` command would pay for, since the CLI reads THRESHOLD from here.
 
@@ -238,6 +236,9 @@ def normalise(code: str) -> list[Unit]:
 
 
 # ----------------------------------------------------------------------------- fingerprints
+# A set of characters of an answer's normalised text is a Python int used as a bit set (bit i:
+# character i): the union of a pair's matching k-grams is an OR, its size a bit_count. A cohort of
+# 300 has 45 000 pairs per exercise; numpy arrays per pair cost ten times as much.
 @dataclass
 class Answer:
     """One submission's answer to one exercise, fingerprinted."""
@@ -246,25 +247,36 @@ class Answer:
     student: str
     code: str  # the listing shown in the report
     units: list[Unit]
-    owner: np.ndarray  # (len(doc),) int: the unit each character of the normalised text comes from
-    prints: dict  # fingerprint hash -> [positions in the normalised text], boilerplate removed
-    distinct: dict = field(default_factory=dict)  # the same, less the cohort's common fingerprints
+    prints: dict[int, int]  # fingerprint hash -> the characters its k-grams cover; boilerplate removed
+    distinct: dict[int, int]  # the same, less the cohort's common fingerprints (between students)
+    size: int = 0  # characters the prints cover
+    distinct_size: int = 0  # characters the distinct prints cover
 
-    @property
-    def size(self) -> int:
-        return len(self.owner)
+
+def _covered(prints: dict[int, int]) -> int:
+    union = 0
+    for chars in prints.values():
+        union |= chars
+    return union.bit_count()
 
 
 def fingerprint(submission: str, student: str, code: str, boilerplate: frozenset = frozenset()) -> Answer:
-    """``code`` normalised and fingerprinted, less the ``boilerplate`` fingerprints."""
+    """``code`` normalised and fingerprinted (copydetect: every k-gram hashed, winnowing window 1),
+    less the ``boilerplate`` fingerprints."""
     from copydetect.utils import get_document_fingerprints
 
     units = normalise(code)
     doc = "".join(u.text for u in units)
-    owner = np.repeat(np.arange(len(units)), [len(u.text) for u in units])
-    _, prints = get_document_fingerprints(doc, K, 1) if len(doc) >= K else (set(), {})
-    prints = {h: i for h, i in prints.items() if h not in boilerplate}
-    return Answer(submission, student, code, units, owner, prints, prints)
+    _, where = get_document_fingerprints(doc, K, 1) if len(doc) >= K else (set(), {})
+    kgram = (1 << K) - 1
+    prints = {}
+    for h, starts in where.items():
+        if h not in boilerplate:
+            chars = 0
+            for start in starts:
+                chars |= kgram << int(start)
+            prints[int(h)] = chars
+    return Answer(submission, student, code, units, prints, prints, _covered(prints), _covered(prints))
 
 
 def boilerplate_of(stub_code: str) -> frozenset:
@@ -280,19 +292,8 @@ def discount_common(answers: list[Answer]) -> None:
     counts = Counter(h for a in answers for h in a.prints)
     common = {h for h, n in counts.items() if n > COMMON_SHARE * len(answers)}
     for a in answers:
-        a.distinct = {h: i for h, i in a.prints.items() if h not in common}
-
-
-def _coverage(positions: np.ndarray, size: int) -> np.ndarray:
-    """(size,) bool: the characters covered by the k-grams that start at ``positions``."""
-    covered = np.zeros(size + K, dtype=bool)
-    for offset in range(K):
-        covered[positions + offset] = True
-    return covered[:size]
-
-
-def _positions(prints: dict) -> np.ndarray:
-    return np.concatenate([np.asarray(v) for v in prints.values()]) if prints else np.zeros(0, dtype=int)
+        a.distinct = {h: c for h, c in a.prints.items() if h not in common}
+        a.distinct_size = _covered(a.distinct)
 
 
 @dataclass(frozen=True)
@@ -304,37 +305,40 @@ class Pair:
     share_a: float  # of A's fingerprinted text, the part found in B
     share_b: float
     shared: int  # characters of normalised code in the matches (the smaller side's count)
-    lines_a: tuple[int, ...]  # listing lines of A in a match
+    lines_a: tuple[int, ...]  # listing lines of A in a match (pairs at or above the report's floor)
     lines_b: tuple[int, ...]
     flagged: bool  # similarity at or above the report's threshold, and at least MIN_SHARED shared
 
 
-def compare(exercise: str, a: Answer, b: Answer, threshold: float = THRESHOLD) -> Pair:
-    from copydetect.utils import find_fingerprint_overlap
-
-    pa, pb = (a.prints, b.prints) if REFERENCE in (a.submission, b.submission) else (a.distinct, b.distinct)
-    if not pa or not pb or pa.keys().isdisjoint(pb.keys()):
+def compare(exercise: str, a: Answer, b: Answer, threshold: float = THRESHOLD, floor: float = 0.0) -> Pair:
+    """The pair (a, b); its matching lines only at ``floor`` and above."""
+    with_reference = REFERENCE in (a.submission, b.submission)
+    sides = [(x.prints, x.size) if with_reference else (x.distinct, x.distinct_size) for x in (a, b)]
+    common = sides[0][0].keys() & sides[1][0].keys()
+    if not common:
         return Pair(exercise, a, b, 0.0, 0.0, 0.0, 0, (), (), False)
-    ia, ib = find_fingerprint_overlap(set(pa), set(pb), pa, pb)
-    shares, lines, shared = [], [], []
-    for ans, prints, idx in ((a, pa, ia), (b, pb, ib)):
-        whole = _coverage(_positions(prints), ans.size)
-        match = _coverage(idx, ans.size)
-        shares.append(match.sum() / max(whole.sum(), 1))
-        shared.append(int(match.sum()))
-        lines.append(_matching_lines(ans, match))
-    similarity = float(max(shares))
-    return Pair(exercise, a, b, similarity, float(shares[0]), float(shares[1]), min(shared), *lines,
-                similarity >= threshold and min(shared) >= MIN_SHARED)
+    shares, matches = [], []
+    for prints, size in sides:
+        match = 0
+        for h in common:
+            match |= prints[h]
+        matches.append(match)
+        shares.append(match.bit_count() / max(size, 1))
+    similarity, shared = max(shares), min(m.bit_count() for m in matches)
+    lines = [_matching_lines(a, matches[0]), _matching_lines(b, matches[1])] if similarity >= floor else [(), ()]
+    return Pair(exercise, a, b, similarity, shares[0], shares[1], shared, *lines,
+                similarity >= threshold and shared >= MIN_SHARED)
 
 
-def _matching_lines(ans: Answer, match: np.ndarray) -> tuple[int, ...]:
-    """Listing lines of the units at least half of whose normalised text is in a match."""
-    hit = np.bincount(ans.owner[match], minlength=len(ans.units))
+def _matching_lines(ans: Answer, match: int) -> tuple[int, ...]:
+    """Listing lines of the units at least half of whose normalised text is in ``match``."""
     out: set[int] = set()
-    for u, n in zip(ans.units, hit):
-        if u.text and n * 2 >= len(u.text):
+    start = 0
+    for u in ans.units:
+        n = len(u.text)
+        if n and ((match >> start) & ((1 << n) - 1)).bit_count() * 2 >= n:
             out.update(range(u.lines[0], u.lines[1] + 1))
+        start += n
     return tuple(sorted(out))
 
 
@@ -407,13 +411,13 @@ def compare_cohort(answers: dict[str, list[Answer]], refs: dict[str, Answer], th
     pairs, counts, short = {}, {}, {}
     for key, group in answers.items():
         discount_common(group)
-        found = [compare(key, a, b, threshold) for i, a in enumerate(group) for b in group[i + 1:]]
+        found = [compare(key, a, b, threshold, floor) for i, a in enumerate(group) for b in group[i + 1:]]
         if key in refs:
-            found += [compare(key, a, refs[key], threshold) for a in group]
+            found += [compare(key, a, refs[key], threshold, floor) for a in group]
         pairs[key] = sorted((p for p in found if p.similarity >= floor),
                             key=lambda p: (-p.similarity, -p.shared, p.a.submission, p.b.submission))
         counts[key] = len(group)
-        short[key] = key in refs and _coverage(_positions(refs[key].prints), refs[key].size).sum() < MIN_SHARED
+        short[key] = key in refs and refs[key].size < MIN_SHARED
     return Report(pairs, counts, short, threshold, skipped or [])
 
 

@@ -60,12 +60,12 @@ class _Rename(ast.NodeTransformer):
     """What a copier does: every local variable and helper renamed; the signature kept (the grader
     calls the function with the stub's parameter names)."""
 
-    def __init__(self, params: set[str]):
-        self.params = params
+    def __init__(self, params: set[str], tag: str):
+        self.params, self.tag = params, tag
 
     def visit_Name(self, node):
         if node.id in self.locals:
-            node.id = f"my_{node.id.lower()}_{len(node.id)}"
+            node.id = f"{self.tag}_{node.id.lower()}_{len(node.id)}"
         return node
 
     def visit_Module(self, node):
@@ -75,11 +75,12 @@ class _Rename(ast.NodeTransformer):
         return self.generic_visit(node)
 
 
-def _renamed(source: str, exercise: str) -> str:
-    """``source`` with its locals renamed and comments of the copier's own between its lines."""
+def _renamed(source: str, exercise: str, tag: str = "my") -> str:
+    """``source`` with its locals renamed (``tag`` + old name) and comments of the copier's own
+    between its lines."""
     tree = ast.parse(source)
     fn = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == exercise)
-    tree = _Rename({a.arg for a in fn.args.args}).visit(tree)
+    tree = _Rename({a.arg for a in fn.args.args}, tag).visit(tree)
     lines = ast.unparse(tree).split("\n")
     out = []
     for i, line in enumerate(lines):
