@@ -113,12 +113,13 @@ def _cmd_check(args) -> int:
     return 0
 
 
-def _similarity(paths, notebook, out: Path, threshold: float | None = None, file=sys.stdout) -> None:
+def _similarity(paths, notebook, out: Path, threshold: float | None = None, file=None) -> None:
     from grader.similarity import THRESHOLD, format_summary, similarity_report, write_report
 
     report = similarity_report(paths, notebook=notebook, threshold=THRESHOLD if threshold is None else threshold)
     csv_path, html_path = write_report(report, out)
-    print(format_summary(report) + f"similarity report: {html_path} (open it in a browser), {csv_path}", file=file)
+    print(format_summary(report) + f"similarity report: {html_path} (open it in a browser), {csv_path}",
+          file=file or sys.stdout)
 
 
 def _cmd_similarity(args) -> int:

@@ -221,3 +221,39 @@ def test_a_one_line_answer_is_too_short_to_tell(report):
     rep, kinds, _ = report
     assert rep.short["07_td3 update_actor_now"] and not rep.short["07_td3 td3_target"]
     assert not rep.flagged("07_td3 update_actor_now")  # the copies are there, but everyone writes that line
+
+
+HOSTILE = '=HYPERLINK("x")<img src=x onerror=alert(1)>\x1b[2J'  # a formula, markup, a terminal escape
+
+
+def _pair_of(root: Path, names: list[str]) -> None:
+    """Two submissions of notebook 01 that answer policy_evaluation alone, the same answer (the
+    second renamed); its other exercises are untouched stubs (not graded, not compared)."""
+    source = _with_docstring(textwrap.dedent(CORRECT[0][2]), "policy_evaluation",
+                             build.solution_sources(load_suite("nb01_mdp"))["policy_evaluation"])
+    for i, name in enumerate(names):
+        (root / f"01_mdp-{name}.py").write_text(PRELUDES["01_mdp"] + (_renamed(source, "policy_evaluation") if i
+                                                                       else source))
+
+
+def test_hostile_file_names_are_neutralised_in_every_output(tmp_path, capsys):
+    _pair_of(tmp_path, [HOSTILE, "bob"])
+    assert main(["similarity", str(tmp_path), "--out", str(tmp_path / "out")]) == 0
+    terminal = capsys.readouterr().out
+    assert "1 pairs flagged" in terminal and "\x1b" not in terminal
+    with open(tmp_path / "out" / "similarity.csv", newline="", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    hostile = next(r for r in rows if "HYPERLINK" in r["student_a"] + r["student_b"])
+    assert "'=HYPERLINK" in hostile["student_a"] + hostile["student_b"]
+    assert all(not cell.startswith(("=", "+", "-", "@", "\t", "\r")) for r in rows for cell in r.values())
+    page = (tmp_path / "out" / "similarity.html").read_text(encoding="utf-8")
+    assert "<img" not in page and "&lt;img src=x onerror=alert(1)&gt;" in page
+
+
+def test_check_similarity_writes_the_report_beside_the_gradebook(tmp_path, capsys):
+    _pair_of(tmp_path, ["ann", "bob"])
+    book = tmp_path / "grades.csv"
+    assert main(["check", str(tmp_path), "--gradebook", str(book), "--brief", "--similarity", "--jobs", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "01_mdp policy_evaluation: 2 answers, 1 pairs flagged (0 with the reference solution)" in out
+    assert (tmp_path / "grades.similarity" / "similarity.html").is_file()
