@@ -7,6 +7,9 @@ no error output in any cell, the widgets driven by clicks, and a screenshot per 
                                            ("Run All Above Selected Cell", then the widget's cell), and
                                            the widget driven; what CI does for the notebooks whose
                                            widget comes before their training runs
+    ./dev browser --similarity-report      `grader similarity` on a cohort of three, its similarity.html
+                                           opened from file:// and a pair shown side by side (seconds;
+                                           alone, or after the notebooks named)
 
 Needs Debian's `chromium` (/usr/bin/chromium; .ci/run installs it) and Playwright (the `test` extra); no
 browser is downloaded. Runs in fast mode (COURSE_FAST=1), like the nbval run of ./dev test.
@@ -198,10 +201,80 @@ WIDGETS = {"01_mdp": drive_value_iteration_explorer, "08_sac": drive_boltzmann_e
 WIDGET_CELLS = {"08_sac": "boltzmann_explorer(", "09_a2c_gae": "gae_explorer("}  # for --to-widget
 
 
-def main(only: list[str], to_widget: list[str]) -> int:
+# A cohort of three for notebook 01: bob's policy_evaluation is ann's, renamed and commented; cat's is her own.
+COHORT = {
+    "ann": """def policy_evaluation(mdp, policy, tol=1e-10):
+    V = np.zeros(mdp.n_states)
+    while True:
+        Q = mdp.R + mdp.gamma * mdp.P @ np.where(mdp.terminal, 0.0, V)
+        V_new = np.where(mdp.terminal, 0.0, (policy * Q).sum(axis=1))
+        if np.abs(V_new - V).max() < tol:
+            return V_new
+        V = V_new
+""",
+    "bob": """def policy_evaluation(mdp, policy, tol=1e-10):
+    values = np.zeros(mdp.n_states)  # start from zero
+    while True:
+        # one sweep of the Bellman expectation backup
+        q = mdp.R + mdp.gamma * mdp.P @ np.where(mdp.terminal, 0.0, values)
+        updated = np.where(mdp.terminal, 0.0, (policy * q).sum(axis=1))
+        if np.abs(updated - values).max() < tol:  # converged
+            return updated
+        values = updated
+""",
+    "cat": """def policy_evaluation(mdp, policy, tol=1e-10):
+    P_pi = np.einsum("sa,sat->st", policy, mdp.P) * ~mdp.terminal[None, :]
+    r_pi = np.einsum("sa,sa->s", policy, mdp.R)
+    V = np.linalg.solve(np.eye(mdp.n_states) - mdp.gamma * P_pi, r_pi)
+    return np.where(mdp.terminal, 0.0, V)
+""",
+}
+
+
+def similarity_report(browser) -> list[str]:
+    """`grader similarity` on COHORT, as an instructor runs it; its page opened from file://; the
+    flagged pair (ann ~ bob) must be shown side by side, matching lines highlighted in both panes."""
+    root = OUT / "similarity"
+    (root / "cohort").mkdir(parents=True)
+    for student, source in COHORT.items():
+        (root / "cohort" / f"01_mdp-{student}.py").write_text("import numpy as np\n\n" + source)
+    subprocess.run([str(Path(sys.executable).parent / "grader"), "similarity", str(root / "cohort"), "--out",
+                    str(root / "report")], check=True, stdout=subprocess.DEVNULL)
+    page = browser.new_page(viewport={"width": 1400, "height": 1000})
+    page.goto((root / "report" / "similarity.html").as_uri())
+    pair = page.locator(".pair").first
+    pair.scroll_into_view_if_needed()
+    panes = pair.locator(".pane")
+    failures = []
+    if panes.count() != 2:
+        return [f"similarity report: {panes.count()} code panes in the first pair, expected 2"]
+    left, right = panes.nth(0).bounding_box(), panes.nth(1).bounding_box()
+    if not (left and right and abs(left["y"] - right["y"]) < 2 and left["x"] + left["width"] <= right["x"]):
+        failures.append(f"similarity report: the two panes are not side by side ({left}, {right})")
+    for i in range(2):
+        if not panes.nth(i).locator(".match").first.is_visible():
+            failures.append(f"similarity report: no matching line highlighted in pane {i + 1}")
+    titles = " ".join(panes.nth(i).locator("h4").inner_text() for i in range(2))
+    if not ("ann" in titles and "bob" in titles):
+        failures.append(f"similarity report: the first pair is not ann ~ bob ({titles})")
+    page.screenshot(path=str(OUT / "similarity.png"), full_page=False)
+    page.close()
+    return failures
+
+
+def main(only: list[str], to_widget: list[str], similarity: bool = False) -> int:
     start = time.monotonic()
     shutil.rmtree(OUT, ignore_errors=True)
     OUT.mkdir(parents=True)
+    if similarity and not (only or to_widget):  # the report alone: no JupyterLab needed
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+            failures = similarity_report(browser)
+            browser.close()
+        print(f"similarity report: {time.monotonic() - start:.0f} s, screenshot {OUT / 'similarity.png'}")
+        for f in failures:
+            print("FAIL", f)
+        return 1 if failures else 0
     nbs = OUT / "notebooks"
     subprocess.run([str(Path(sys.executable).parent / "grader"), "solve", "--out", str(nbs)], check=True,
                    stdout=subprocess.DEVNULL)
@@ -240,6 +313,10 @@ def main(only: list[str], to_widget: list[str]) -> int:
                 print(f"{path.stem} ({how}): {time.monotonic() - tick:.0f} s, screenshot {OUT / (path.stem + '.png')}")
                 for kernel in page.request.get(f"{api}?token={token}").json():  # free the CPU for the next one
                     page.request.delete(f"{api}/{kernel['id']}?token={token}")
+            if similarity:
+                tick = time.monotonic()
+                failures += similarity_report(browser)
+                print(f"similarity report: {time.monotonic() - tick:.0f} s, screenshot {OUT / 'similarity.png'}")
             browser.close()
     finally:
         lab.terminate()
@@ -255,5 +332,7 @@ if __name__ == "__main__":
     parser.add_argument("only", nargs="*", metavar="NOTEBOOK", help="Run All in these (default: every notebook)")
     parser.add_argument("--to-widget", nargs="+", default=[], choices=sorted(WIDGET_CELLS), metavar="NOTEBOOK",
                         help=f"run these only up to their widget, and drive it ({', '.join(sorted(WIDGET_CELLS))})")
+    parser.add_argument("--similarity-report", action="store_true",
+                        help="also (alone: only) open `grader similarity`'s HTML report of a cohort of three")
     args = parser.parse_args()
-    sys.exit(main(args.only, args.to_widget))
+    sys.exit(main(args.only, args.to_widget, args.similarity_report))
