@@ -124,7 +124,7 @@ class _Rename(ast.NodeTransformer):
         if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant) \
                 and isinstance(body[0].value.value, str):
             node.body = body[1:] or [ast.Pass()]
-        node.name, node.decorator_list = "V", node.decorator_list
+        node.name = "V"
         if hasattr(node, "returns"):
             node.returns = None
         return self.generic_visit(node)
@@ -154,8 +154,8 @@ def _effects(stmt: ast.stmt, bound: set[str]) -> tuple[set[str], set[str], bool]
     for n in ast.walk(stmt):
         if isinstance(n, ast.Name):
             (writes if isinstance(n.ctx, (ast.Store, ast.Del)) else reads).add(n.id)
-        elif isinstance(n, (ast.Attribute, ast.Subscript)) and isinstance(n.ctx, (ast.Store, ast.Del)) \
-                or isinstance(n, ast.Call) and isinstance(n.func, ast.Attribute):
+        elif (isinstance(n, (ast.Attribute, ast.Subscript)) and isinstance(n.ctx, (ast.Store, ast.Del))
+              or isinstance(n, ast.Call) and isinstance(n.func, ast.Attribute)):
             base = n.func if isinstance(n, ast.Call) else n
             while isinstance(base, (ast.Attribute, ast.Subscript, ast.Call)):
                 base = base.func if isinstance(base, ast.Call) else base.value
@@ -222,16 +222,19 @@ def _units(body: list[ast.stmt], spans: dict[int, tuple[int, int]]) -> list[Unit
     return out
 
 
-def normalise(code: str) -> list[Unit]:
-    """``code`` (a listing from :func:`exercise_code`) as normalised units in canonical order,
-    the exercise function's first; raises SyntaxError."""
+def normalise(code: str, exercise: str | None = None) -> list[Unit]:
+    """``code`` (a listing from :func:`exercise_code`) as normalised units in canonical order: the
+    function ``exercise`` first (default: the first statement), then its helpers, ordered by their
+    normalised text (the order of definitions does not matter in Python); raises SyntaxError."""
     tree = ast.parse(code)
     spans = {id(n): (min([n.lineno] + [d.lineno for d in getattr(n, "decorator_list", [])]),
                      # a compound statement's header ends before its first statement (a docstring, still)
                      n.body[0].lineno - 1 if isinstance(getattr(n, "body", None), list) and n.body else n.end_lineno)
              for n in ast.walk(tree) if isinstance(n, (ast.stmt, ast.ExceptHandler))}
     bound = _bound_names(tree)
-    ordered = _canonical(tree.body[:1], bound) + _canonical(tree.body[1:], bound)
+    nodes = [_canonical([n], bound)[0] for n in tree.body]  # each definition's own blocks in canonical order
+    first = next((n for n in nodes if getattr(n, "name", None) == exercise), nodes[0]) if nodes else None
+    ordered = ([first] if first else []) + sorted((n for n in nodes if n is not first), key=lambda n: _key(n, bound))
     return _units([_Rename(bound).visit(n) for n in ordered], spans)
 
 
@@ -260,12 +263,13 @@ def _covered(prints: dict[int, int]) -> int:
     return union.bit_count()
 
 
-def fingerprint(submission: str, student: str, code: str, boilerplate: frozenset = frozenset()) -> Answer:
-    """``code`` normalised and fingerprinted (copydetect: every k-gram hashed, winnowing window 1),
-    less the ``boilerplate`` fingerprints."""
+def fingerprint(submission: str, student: str, code: str, exercise: str | None = None,
+                boilerplate: frozenset = frozenset()) -> Answer:
+    """``code``, an answer to ``exercise``, normalised and fingerprinted (copydetect: every k-gram
+    hashed, winnowing window 1), less the ``boilerplate`` fingerprints."""
     from copydetect.utils import get_document_fingerprints
 
-    units = normalise(code)
+    units = normalise(code, exercise)
     doc = "".join(u.text for u in units)
     _, where = get_document_fingerprints(doc, K, 1) if len(doc) >= K else (set(), {})
     kgram = (1 << K) - 1
@@ -366,7 +370,7 @@ def reference_answers(suite) -> dict[str, tuple[Answer, frozenset]]:
     out = {}
     for name, src in solution_sources(suite).items():
         stub = boilerplate_of(stub_from_solution(src))
-        out[name] = fingerprint(REFERENCE, REFERENCE, exercise_code(src, name), stub), stub
+        out[name] = fingerprint(REFERENCE, REFERENCE, exercise_code(src, name), name, stub), stub
     return out
 
 
@@ -399,7 +403,7 @@ def similarity_report(paths: Iterable[str], notebook: str | None = None, thresho
                 continue
             try:
                 answers[key].append(fingerprint(str(item.path), item.student, exercise_code(ex.source, name),
-                                                refs[key][1]))
+                                                name, refs[key][1]))
             except (SyntaxError, RecursionError, ValueError) as err:
                 skipped.append(f"{item.path}: {name} not compared ({type(err).__name__}: {err})")
     return compare_cohort(answers, {k: r for k, (r, _) in refs.items() if k in answers}, threshold, floor, skipped)

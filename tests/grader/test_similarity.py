@@ -257,3 +257,43 @@ def test_check_similarity_writes_the_report_beside_the_gradebook(tmp_path, capsy
     out = capsys.readouterr().out
     assert "01_mdp policy_evaluation: 2 answers, 1 pairs flagged (0 with the reference solution)" in out
     assert (tmp_path / "grades.similarity" / "similarity.html").is_file()
+
+
+def _texts(code: str, exercise: str = "f") -> list[str]:
+    return [u.text for u in similarity.normalise(code, exercise)]
+
+
+def test_normalising_undoes_renaming_comments_docstrings_and_reordering_but_keeps_dependencies():
+    a = "def f(x, y):\n    s = np.sum(x)\n    t = y.mean()\n    return s + t\n"
+    b = ('def f(x, y):\n    """A docstring."""\n    # the mean first\n    mean_y = y.mean()  # another comment\n'
+         "    total = np.sum(x)\n    return total + mean_y\n")
+    assert _texts(a) == _texts(b)
+    dependent = "def f(x, y):\n    x.add_(y)\n    s = x.sum()\n    return s\n"  # the method call writes x
+    swapped = "def f(x, y):\n    s = x.sum()\n    x.add_(y)\n    return s\n"
+    assert _texts(dependent) != _texts(swapped)
+    assert "np.sum" in "".join(_texts(a)) and ".mean()" in "".join(_texts(a))  # what the code does not bind stays
+    helper_first = "def g(v):\n    return v * 2\n\n\ndef f(x):\n    return g(x) + 1\n"
+    assert _texts(helper_first)[0] == "defV(V):" and _texts(helper_first)[1] == "returnV(V)+1"
+
+
+def test_untouched_missing_and_unparsable_exercises_are_not_compared(tmp_path):
+    stub = build.stubbed_notebook(build.NOTEBOOKS_DIR / "01_mdp.ipynb")
+    nbformat.write(stub, tmp_path / "01_mdp-ann.ipynb")  # every exercise still the stub
+    (tmp_path / "01_mdp-bob.py").write_text("import numpy as np\n\ndef policy_evaluation(mdp, policy, tol=1e-10:\n")
+    (tmp_path / "01_mdp-cat.py").write_text(PRELUDES["01_mdp"] + textwrap.dedent(CORRECT[0][2]))
+    rep = similarity.similarity_report([str(tmp_path)], floor=0.0)
+    assert rep.answers == {"01_mdp policy_evaluation": 1}  # cat's; ann's stubs, bob's syntax error: nothing
+    assert [(p.a.student, p.b.student) for p in rep.pairs["01_mdp policy_evaluation"]] == [
+        ("cat", similarity.REFERENCE)]
+
+
+def test_what_most_of_a_cohort_writes_does_not_count_between_students():
+    shared = "def f(x):\n    y = torch.clamp(x, -1.0, 1.0)\n    return y.exp().mean()\n"
+    own = ("def f(x):\n    y = torch.clamp(x, -1.0, 1.0)\n    z = x.flip(0).cumsum(0)\n    w = torch.outer(z, y).diag()\n"
+           "    return (y * z * w).mean()\n")
+    cohort = [similarity.fingerprint(f"s{i}", f"s{i}", shared, "f") for i in range(similarity.COMMON_MIN)]
+    cohort += [similarity.fingerprint("t", "t", own, "f"), similarity.fingerprint("u", "u", own, "f")]
+    rep = similarity.compare_cohort({"nb f": cohort}, {})
+    top = rep.pairs["nb f"][0]
+    assert {top.a.student, top.b.student} == {"t", "u"} and top.flagged  # their own line is what they share
+    assert not any(p.flagged for p in rep.pairs["nb f"][1:])  # the common clamp line counts for no one
