@@ -113,20 +113,25 @@ def _cmd_check(args) -> int:
     return 0
 
 
-def _similarity(paths, notebook, out: Path, threshold: float | None = None, file=None) -> None:
+def _similarity(paths, notebook, out: Path, threshold: float | None = None, file=None):
     from grader.similarity import THRESHOLD, format_summary, similarity_report, write_report
 
     report = similarity_report(paths, notebook=notebook, threshold=THRESHOLD if threshold is None else threshold)
     csv_path, html_path = write_report(report, out)
     print(format_summary(report) + f"similarity report: {html_path} (open it in a browser), {csv_path}",
           file=file or sys.stdout)
+    return report
 
 
 def _cmd_similarity(args) -> int:
     if not 0 < args.threshold <= 1:
         print("grader similarity: --threshold must be in (0, 1]", file=sys.stderr)
         return 2
-    _similarity(args.paths, args.notebook, Path(args.out), args.threshold)
+    report = _similarity(args.paths, args.notebook, Path(args.out), args.threshold)
+    if not report.answers:
+        print("grader similarity: no answer to compare (every exercise missing, untouched or unreadable)",
+              file=sys.stderr)
+        return 2
     return 0
 
 

@@ -51,7 +51,7 @@ from pathlib import Path
 # which every `grader` command would pay for, since the CLI reads THRESHOLD from here.
 
 REFERENCE = "<reference solution>"  # the pseudo-submission of solutions/
-K = 20  # characters of normalised code (whitespace removed) per fingerprint
+K = 12  # characters of normalised code (whitespace removed) per fingerprint: a statement or less
 THRESHOLD = 0.9  # similarity at and above which a pair is flagged
 MIN_SHARED = 60  # characters of normalised code a flagged pair must share
 COMMON_SHARE = 0.5  # between students, a fingerprint in more than this share of a cohort's answers is forced
@@ -227,9 +227,16 @@ def normalise(code: str, exercise: str | None = None) -> list[Unit]:
     function ``exercise`` first (default: the first statement), then its helpers, ordered by their
     normalised text (the order of definitions does not matter in Python); raises SyntaxError."""
     tree = ast.parse(code)
+    lines = code.split("\n")
+
+    def header_end(n) -> int:  # before its first statement (a docstring, still), comments and blank lines
+        end = n.body[0].lineno - 1
+        while end > n.lineno and (not lines[end - 1].strip() or lines[end - 1].lstrip().startswith("#")):
+            end -= 1
+        return end
+
     spans = {id(n): (min([n.lineno] + [d.lineno for d in getattr(n, "decorator_list", [])]),
-                     # a compound statement's header ends before its first statement (a docstring, still)
-                     n.body[0].lineno - 1 if isinstance(getattr(n, "body", None), list) and n.body else n.end_lineno)
+                     header_end(n) if isinstance(getattr(n, "body", None), list) and n.body else n.end_lineno)
              for n in ast.walk(tree) if isinstance(n, (ast.stmt, ast.ExceptHandler))}
     bound = _bound_names(tree)
     nodes = [_canonical([n], bound)[0] for n in tree.body]  # each definition's own blocks in canonical order

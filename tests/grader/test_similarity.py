@@ -3,9 +3,10 @@
 The cohort: every correct alternative of test_buggy_answers.py's ``CORRECT`` (notebooks 01-10) is
 an independent student, and so is the reference solution; each keeps the stub's docstring, as a
 student does. Planted on them: copies with their local variables renamed and comments of their
-own (``ren``), the same of the reference solution (``leak``), copies with independent statements
-swapped (``swap``) and a copy with a helper inlined (``inline``, of an independent ``helper``
-student).
+own (``ren``), the same of the reference solution (``leak``), copies renamed whose result is held
+in a variable before it is returned (``temp``: an edit that normalising does not undo), copies with
+independent statements swapped (``swap``) and a copy with a helper inlined (``inline``, of an
+independent ``helper`` student).
 """
 
 import ast
@@ -91,6 +92,18 @@ def _renamed(source: str, exercise: str, tag: str = "my") -> str:
     return "\n".join(out) + "\n"
 
 
+def _temp_return(source: str, exercise: str) -> str:
+    """``source`` whose last ``return EXPR`` becomes ``result = EXPR`` then ``return result``."""
+    tree = ast.parse(source)
+    body = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == exercise).body
+    while isinstance(body[-1], ast.With):
+        body = body[-1].body
+    if isinstance(body[-1], ast.Return) and body[-1].value is not None:
+        body[-1:] = [ast.Assign([ast.Name("result", ast.Store())], body[-1].value),
+                     ast.Return(ast.Name("result", ast.Load()))]
+    return ast.unparse(ast.fix_missing_locations(tree)) + "\n"
+
+
 def _swapped(source: str, exercise: str, i: int, j: int) -> str:
     tree = ast.parse(source)
     fn = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == exercise)
@@ -143,6 +156,8 @@ def _build_cohort(root: Path) -> dict[str, str]:
         if alt != "ref":
             add(notebook, f"alt{alt}", "independent", exercise, source)
         add(notebook, "leak" if alt == "ref" else f"ren{alt}", "copy", exercise, _renamed(source, exercise))
+        if alt != "ref":
+            add(notebook, f"temp{alt}", "copy", exercise, _renamed(_temp_return(source, exercise), exercise))
     for k, (notebook, exercise, alt, (i, j)) in enumerate(SWAPS):
         add(notebook, f"swap{k}", "copy", exercise, _swapped(answers[notebook, exercise, alt], exercise, i, j))
     add("07_td3", "helper", "independent", "td3_target", HELPER)
@@ -161,7 +176,8 @@ def _build_cohort(root: Path) -> dict[str, str]:
 
 
 def _planted(pair) -> bool:
-    """A copy with its original: ren<i>/alt<i>, leak/reference, swap<k>/its source, inline/helper."""
+    """A copy with its original: ren<i>/alt<i>, leak/reference, swap<k>/its source, inline/helper
+    (temp<i>/alt<i> is measured apart: see the last test)."""
     a, b = sorted([pair.a.student, pair.b.student])
     ex = pair.exercise.split(" ")[1]
     if (a, b) == (similarity.REFERENCE, "leak") or (a, b) == ("helper", "inline"):
@@ -297,3 +313,23 @@ def test_what_most_of_a_cohort_writes_does_not_count_between_students():
     top = rep.pairs["nb f"][0]
     assert {top.a.student, top.b.student} == {"t", "u"} and top.flagged  # their own line is what they share
     assert not any(p.flagged for p in rep.pairs["nb f"][1:])  # the common clamp line counts for no one
+
+
+def _temp_pair(pair) -> bool:
+    a, b = sorted([pair.a.student, pair.b.student])  # "alt0" < "temp0"
+    return a.startswith("alt") and b == "temp" + a[3:]
+
+
+def test_a_copy_with_its_result_in_a_temporary_is_found_unless_the_answer_is_one_short_line(report):
+    """An edit normalising does not undo costs the k-grams across it, about K characters on either
+    side: a tenth of a 200-character answer, a third of a 60-character one-liner."""
+    rep, kinds, _ = report
+    _, independent = _classes(rep, kinds)
+    best = max(p.similarity for p in independent)
+    temp = [p for pairs in rep.pairs.values() for p in pairs if not rep.short[p.exercise] and _temp_pair(p)]
+    long_enough = [p for p in temp if min(p.a.size, p.b.size) >= 80]
+    assert len(long_enough) >= 25
+    missed = [(p.exercise, round(p.similarity, 2)) for p in long_enough if not (p.flagged and p.similarity > best)]
+    assert not missed
+    print(f"\ncopies with a temporary: {sum(p.flagged for p in temp)}/{len(temp)} flagged "
+          f"({len(long_enough)} of at least 80 characters: all), lowest {min(p.similarity for p in temp):.2f}")
