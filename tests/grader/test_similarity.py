@@ -11,7 +11,6 @@ independent ``helper`` student).
 
 import ast
 import csv
-import itertools
 import textwrap
 from pathlib import Path
 
@@ -215,7 +214,8 @@ def _classes(rep, kinds):
 def test_every_planted_copy_ranks_above_every_independent_pair(report):
     rep, kinds, _ = report
     planted, independent = _classes(rep, kinds)
-    long_enough = [p for p in planted if not rep.short[p.exercise]]
+    # an answer shorter than MIN_SHARED cannot be told from what everyone writes (it is never flagged)
+    long_enough = [p for p in planted if min(p.a.size, p.b.size) >= similarity.MIN_SHARED]
     assert len(long_enough) >= 60 and len(independent) >= 30, (len(long_enough), len(independent))
     worst = min(long_enough, key=lambda p: p.similarity)
     best = max(independent, key=lambda p: p.similarity)
@@ -227,10 +227,13 @@ def test_every_planted_copy_ranks_above_every_independent_pair(report):
     assert len(flagged_planted) == len(long_enough), [
         (p.exercise, p.a.student, p.b.student, round(p.similarity, 2), p.shared) for p in long_enough if not p.flagged]
     assert not flagged_independent
+    too_short = [p for p in planted if p not in long_enough]
+    assert not any(p.flagged for p in too_short)
     print(f"\nat the default threshold ({similarity.THRESHOLD}, >= {similarity.MIN_SHARED} shared characters): "
           f"recall {len(flagged_planted)}/{len(long_enough)}, precision {len(flagged_planted)}/"
-          f"{len(flagged_planted) + len(flagged_independent)}; lowest planted {worst.similarity:.2f}, "
-          f"highest independent {best.similarity:.2f}")
+          f"{len(flagged_planted) + len(flagged_independent)} ({len(independent)} independent pairs); lowest "
+          f"planted {worst.similarity:.2f}, highest independent {best.similarity:.2f}; {len(too_short)} planted "
+          f"copies of answers too short to tell, none flagged")
 
 
 def test_a_one_line_answer_is_too_short_to_tell(report):
@@ -326,7 +329,7 @@ def test_a_copy_with_its_result_in_a_temporary_is_found_unless_the_answer_is_one
     rep, kinds, _ = report
     _, independent = _classes(rep, kinds)
     best = max(p.similarity for p in independent)
-    temp = [p for pairs in rep.pairs.values() for p in pairs if not rep.short[p.exercise] and _temp_pair(p)]
+    temp = [p for pairs in rep.pairs.values() for p in pairs if _temp_pair(p)]
     long_enough = [p for p in temp if min(p.a.size, p.b.size) >= 80]
     assert len(long_enough) >= 25
     missed = [(p.exercise, round(p.similarity, 2)) for p in long_enough if not (p.flagged and p.similarity > best)]
