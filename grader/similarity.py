@@ -57,6 +57,8 @@ MIN_SHARED = 60  # characters of normalised code a flagged pair must share
 COMMON_SHARE = 0.5  # between students, a fingerprint in more than this share of a cohort's answers is forced
 COMMON_MIN = 10  # ... counted only in a cohort of at least this many answers
 FLOOR = 0.3  # pairs below this similarity are left out of the report's tables
+MAX_CHARS = 20_000  # normalised characters fingerprinted per answer (the course's answers have < 2 000)
+MAX_BLOCK = 200  # statements a block may have to be put in canonical order (the order is quadratic)
 
 
 # ----------------------------------------------------------------------------- normalisation
@@ -177,6 +179,8 @@ def _canonical(body: list[ast.stmt], bound: set[str]) -> list[ast.stmt]:
                 setattr(stmt, attr, _canonical(block, bound))
         for handler in getattr(stmt, "handlers", []):
             handler.body = _canonical(handler.body, bound)
+    if len(body) < 2 or len(body) > MAX_BLOCK:
+        return body
     effects = [_effects(s, bound) for s in body]
     after: dict[int, set[int]] = {j: set() for j in range(len(body))}
     for j, (rj, wj, bj) in enumerate(effects):
@@ -277,7 +281,7 @@ def fingerprint(submission: str, student: str, code: str, exercise: str | None =
     from copydetect.utils import get_document_fingerprints
 
     units = normalise(code, exercise)
-    doc = "".join(u.text for u in units)
+    doc = "".join(u.text for u in units)[:MAX_CHARS]  # a pasted blob must not slow every pair it is in
     _, where = get_document_fingerprints(doc, K, 1) if len(doc) >= K else (set(), {})
     kgram = (1 << K) - 1
     prints = {}
