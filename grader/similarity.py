@@ -541,7 +541,8 @@ def write_report(report: Report, out: Path) -> tuple[Path, Path]:
 
 def format_summary(report: Report, top: int = 3) -> str:
     """Per exercise: answers compared, pairs flagged, and the ``top`` most similar flagged pairs."""
-    lines = []
+    lines = [f"similarity (a reason to look, not a verdict): pairs flagged at {report.threshold:.2f} and above "
+             f"that share at least {MIN_SHARED} characters of normalised code"]
     for key, pairs in report.pairs.items():
         flagged = [p for p in pairs if p.flagged]
         ref = sum(REFERENCE in (p.a.submission, p.b.submission) for p in flagged)
