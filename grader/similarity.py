@@ -510,7 +510,7 @@ def write_html(report: Report, path: Path, side_by_side: int = 50) -> Path:
         flagged = [p for p in pairs if p.flagged]
         anchor = html.escape(key.replace(" ", "-"))
         parts.append(f"<h2 id='{anchor}'>{html.escape(key)}</h2><p>{report.answers[key]} answers compared; "
-                     f"{len(flagged)} pairs flagged"
+                     f"{_pairs(len(flagged))} flagged"
                      + ("; the answer is too short to tell a copy from what everyone writes" if report.short[key]
                         else "") + ".</p>")
         if not pairs:
@@ -539,6 +539,10 @@ def write_report(report: Report, out: Path) -> tuple[Path, Path]:
     return write_csv(report, out / "similarity.csv"), write_html(report, out / "similarity.html")
 
 
+def _pairs(n: int) -> str:
+    return f"{n} pair" + ("" if n == 1 else "s")
+
+
 def format_summary(report: Report, top: int = 3) -> str:
     """Per exercise: answers compared, pairs flagged, and the ``top`` most similar flagged pairs."""
     lines = [f"similarity (a reason to look, not a verdict): pairs flagged at {report.threshold:.2f} and above "
@@ -547,7 +551,7 @@ def format_summary(report: Report, top: int = 3) -> str:
         flagged = [p for p in pairs if p.flagged]
         ref = sum(REFERENCE in (p.a.submission, p.b.submission) for p in flagged)
         note = " (too short to tell)" if report.short[key] else ""
-        lines.append(f"{key}: {report.answers[key]} answers, {len(flagged)} pairs flagged"
+        lines.append(f"{key}: {report.answers[key]} answers, {_pairs(len(flagged))} flagged"
                      f" ({ref} with the reference solution){note}")
         lines += [f"    {p.similarity:.2f}  {terminal_safe(p.a.student)} ~ {terminal_safe(p.b.student)}"
                   for p in flagged[:top]]

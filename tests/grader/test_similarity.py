@@ -259,7 +259,7 @@ def test_hostile_file_names_are_neutralised_in_every_output(tmp_path, capsys):
     _pair_of(tmp_path, [HOSTILE, "bob"])
     assert main(["similarity", str(tmp_path), "--out", str(tmp_path / "out")]) == 0
     terminal = capsys.readouterr().out
-    assert "1 pairs flagged" in terminal and "\x1b" not in terminal
+    assert "1 pair flagged" in terminal and "\x1b" not in terminal
     with open(tmp_path / "out" / "similarity.csv", newline="", encoding="utf-8") as f:
         rows = list(csv.DictReader(f))
     hostile = next(r for r in rows if "HYPERLINK" in r["student_a"] + r["student_b"])
@@ -274,7 +274,7 @@ def test_check_similarity_writes_the_report_beside_the_gradebook(tmp_path, capsy
     book = tmp_path / "grades.csv"
     assert main(["check", str(tmp_path), "--gradebook", str(book), "--brief", "--similarity", "--jobs", "2"]) == 0
     out = capsys.readouterr().out
-    assert "01_mdp policy_evaluation: 2 answers, 1 pairs flagged (0 with the reference solution)" in out
+    assert "01_mdp policy_evaluation: 2 answers, 1 pair flagged (0 with the reference solution)" in out
     assert (tmp_path / "grades.similarity" / "similarity.html").is_file()
 
 
