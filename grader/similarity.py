@@ -415,7 +415,7 @@ def similarity_report(paths: Iterable[str], notebook: str | None = None, thresho
             try:
                 answers[key].append(fingerprint(str(item.path), item.student, exercise_code(ex.source, name),
                                                 name, refs[key][1]))
-            except (SyntaxError, RecursionError, ValueError) as err:
+            except (SyntaxError, RecursionError, MemoryError, ValueError) as err:  # what extract.py survives
                 skipped.append(f"{item.path}: {name} not compared ({type(err).__name__}: {err})")
     return compare_cohort(answers, {k: r for k, (r, _) in refs.items() if k in answers}, threshold, floor, skipped)
 
