@@ -25,7 +25,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "tests" / "grader"))
 
-from grader import build, similarity  # noqa: E402
+from grader import build, similarity, similarity_report  # noqa: E402
 from grader.registry import load_suite  # noqa: E402
 from test_buggy_answers import CORRECT, PRELUDES  # noqa: E402
 from test_similarity import _renamed, _strip_docstring, _with_docstring  # noqa: E402
@@ -58,10 +58,10 @@ def main() -> None:
         load = Path("/proc/loadavg").read_text().split()[:3]
         start = time.perf_counter()
         report = similarity.similarity_report([str(cohort)])
-        similarity.write_report(report, root / "report")
+        similarity_report.write_report(report, root / "report")
         seconds = time.perf_counter() - start
         pairs = sum(a * (a - 1) // 2 + a for a in report.answers.values())
-        print(similarity.format_summary(report, top=1), end="")
+        print(similarity_report.format_summary(report, top=1), end="")
         print(f"{args.n} submissions of {args.notebook}: {pairs} pairs compared in {seconds:.1f} s "
               f"(load average before: {' '.join(load)}; after: {' '.join(Path('/proc/loadavg').read_text().split()[:3])})")
 

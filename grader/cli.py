@@ -114,7 +114,8 @@ def _cmd_check(args) -> int:
 
 
 def _similarity(paths, notebook, out: Path, threshold: float | None = None, file=None):
-    from grader.similarity import THRESHOLD, format_summary, similarity_report, write_report
+    from grader.similarity import THRESHOLD, similarity_report
+    from grader.similarity_report import format_summary, write_report
 
     report = similarity_report(paths, notebook=notebook, threshold=THRESHOLD if threshold is None else threshold)
     csv_path, html_path = write_report(report, out)
