@@ -20,11 +20,15 @@ extraction does):
    method call on a name counting as a write; a ``return``/``raise``/``break`` as a barrier) and
    breaks ties by the statements' normalised text: two orders of independent statements give one
    text. Winnowing alone is order sensitive at every statement boundary, and short statements are
-   shorter than a fingerprint.
+   shorter than a fingerprint: in tests/grader/test_similarity.py, copies with two independent
+   statements swapped score 0.93-1.00 in source order (0.82-1.00 with 20-character k-grams, below an
+   independent pair at 0.88), 1.00 in canonical order.
 4. **Fingerprinted** by copydetect (the winnowing of MOSS, Schleimer et al. 2003): every ``K``-gram
    of the normalised text, whitespace removed (window 1: an answer is a few hundred characters, so
    every k-gram is kept, and with Python's salted ``hash`` that keeps a report reproducible).
-   The stub's own fingerprints (its signature) are boilerplate, and so, between students, is a
+   The stub's own fingerprints (its signature) are boilerplate -- dropped here, not by copydetect's
+   ``boilerplate=``, which also drops one occurrence of any k-gram that repeats (its
+   ``np.intersect1d(..., assume_unique=True)`` on hashes that are not unique) --, and so, between students, is a
    fingerprint that most of a cohort of at least ``COMMON_MIN`` answers share (MOSS's ``-m``): what
    the exercise forces. The reference solution is compared without the latter, so that a leaked
    solution shows even when half the cohort has it.
@@ -50,7 +54,7 @@ from pathlib import Path
 
 REFERENCE = "<reference solution>"  # the pseudo-submission of solutions/
 K = 12  # characters of normalised code (whitespace removed) per fingerprint: a statement or less
-THRESHOLD = 0.9  # similarity at and above which a pair is flagged
+THRESHOLD = 0.9  # flagged at and above; test_similarity.py's cohort: copies 1.00, independent pairs <= 0.88
 MIN_SHARED = 60  # characters of normalised code a flagged pair must share
 COMMON_SHARE = 0.5  # between students, a fingerprint in more than this share of a cohort's answers is forced
 COMMON_MIN = 10  # ... counted only in a cohort of at least this many answers
