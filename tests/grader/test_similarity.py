@@ -336,3 +336,12 @@ def test_a_copy_with_its_result_in_a_temporary_is_found_unless_the_answer_is_one
     assert not missed
     print(f"\ncopies with a temporary: {sum(p.flagged for p in temp)}/{len(temp)} flagged "
           f"({len(long_enough)} of at least 80 characters: all), lowest {min(p.similarity for p in temp):.2f}")
+
+
+def test_a_copy_with_code_added_is_found_by_the_share_of_the_original_it_contains():
+    original = similarity.fingerprint("a", "ann", INLINED, "td3_target")
+    padded = INLINED.replace("    return ", "    extra = torch.cumsum(qs, dim=1).flip(0) * 3.5 + torch.ones_like(qs)\n"
+                             "    unused = [torch.tanh(x).sum() for x in extra.unbind(0)]\n    return ")
+    copy_ = similarity.fingerprint("b", "bob", _renamed(padded, "td3_target"), "td3_target")
+    pair = similarity.compare("07_td3 td3_target", original, copy_)
+    assert pair.share_a == 1.0 and pair.share_b < 0.8 and pair.flagged  # all of ann's is in bob's
