@@ -13,22 +13,22 @@ import html
 import re
 from pathlib import Path
 
+from grader.gradebook import cell
+from grader.printed import printable
 from grader.similarity import MIN_SHARED, REFERENCE, Answer, Report
 
 COLUMNS = ("exercise", "submission_a", "student_a", "submission_b", "student_b", "similarity", "share_a", "share_b",
            "shared_chars", "flagged", "lines_a", "lines_b")
-_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f]")
 
 
 def terminal_safe(text: str) -> str:
     """``text`` without control characters: a file name is the student's, and may hold escapes."""
-    return _CONTROL.sub("?", text)
+    return printable(text).replace("\n", "?").replace("\t", "?")
 
 
 def _cell(value) -> str:
-    """A CSV cell a spreadsheet will not run: a formula's first character gets a leading quote."""
-    text = str(value)
-    return "'" + text if text[:1] in ("=", "+", "-", "@", "\t", "\r") else text
+    """A CSV cell a spreadsheet will not run (the gradebook's rule)."""
+    return cell(str(value))
 
 
 def _spans(lines: tuple[int, ...]) -> str:
