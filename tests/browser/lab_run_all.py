@@ -7,6 +7,8 @@ no error output in any cell, the widgets driven by clicks, and a screenshot per 
                                            ("Run All Above Selected Cell", then the widget's cell), and
                                            the widget driven; what CI does for the notebooks whose
                                            widget comes before their training runs
+    ./dev browser --math                   every notebook opened, every formula typeset by MathJax without an
+                                           error or an unknown macro (about 2 minutes; with names: first)
     ./dev browser --similarity-report      `grader similarity` on a cohort of three, its similarity.html
                                            opened from file:// and a pair shown side by side (seconds;
                                            alone, or after the notebooks named)
@@ -91,6 +93,24 @@ def wait_idle(page: Page, name: str) -> None:
             return
         page.wait_for_timeout(1_000)
     raise AssertionError(f"{name}: the cells did not finish within {RUN_ALL_TIMEOUT_S} s")
+
+
+MATH_ERRORS_JS = """() => [
+    ...Array.from(document.querySelectorAll('mjx-merror')).map(e => e.getAttribute('data-mjx-error') || e.textContent),
+    ...Array.from(document.querySelectorAll('mjx-assistive-mml mtext[mathcolor="red"]')).map(e => e.textContent),
+]"""
+
+
+def math_errors(page: Page, url: str) -> list[str]:
+    """Every formula of the notebook that MathJax could not typeset: an error box, or an unknown macro
+    (JupyterLab's MathJax shows one in red, e.g. ``\\simd``), after each markdown cell was scrolled into view."""
+    page.goto(url)
+    page.wait_for_selector(".jp-Notebook .jp-MarkdownCell", timeout=120_000)
+    cells = page.locator(".jp-MarkdownCell")
+    for i in range(cells.count()):
+        cells.nth(i).scroll_into_view_if_needed()
+    page.wait_for_timeout(1_500)  # MathJax typesets asynchronously
+    return sorted(set(page.evaluate(MATH_ERRORS_JS)))
 
 
 def menu(page: Page, item: str) -> None:
@@ -262,11 +282,11 @@ def similarity_report(browser) -> list[str]:
     return failures
 
 
-def main(only: list[str], to_widget: list[str], similarity: bool = False) -> int:
+def main(only: list[str], to_widget: list[str], similarity: bool = False, math: bool = False) -> int:
     start = time.monotonic()
     shutil.rmtree(OUT, ignore_errors=True)
     OUT.mkdir(parents=True)
-    if similarity and not (only or to_widget):  # the report alone: no JupyterLab needed
+    if similarity and not (only or to_widget or math):  # the report alone: no JupyterLab needed
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
             failures = similarity_report(browser)
@@ -292,8 +312,16 @@ def main(only: list[str], to_widget: list[str], similarity: bool = False) -> int
             defaults = {k: v.get("default") for k, v in settings["schema"]["properties"].items()}
             if (defaults.get("fetchNews"), defaults.get("checkForUpdates")) != ("false", False):
                 failures.append(f"JupyterLab's news pop-up is not turned off: {defaults}")
+            if math:  # every notebook's formulas, before any runs (the markdown is all there on opening)
+                tick = time.monotonic()
+                for path in sorted(nbs.glob("[0-9][0-9]_*.ipynb")):
+                    url = f"http://127.0.0.1:{port}/lab/tree/{path.name}?reset&token={token}"
+                    failures += [f"{path.stem}: MathJax cannot typeset {e!r}" for e in math_errors(page, url)]
+                    for kernel in page.request.get(f"{api}?token={token}").json():
+                        page.request.delete(f"{api}/{kernel['id']}?token={token}")
+                print(f"formulas of every notebook typeset: {time.monotonic() - tick:.0f} s")
             for path in sorted(nbs.glob("[0-9][0-9]_*.ipynb")):
-                if (only or to_widget) and path.stem not in only + to_widget:
+                if (only or to_widget or math) and path.stem not in only + to_widget:
                     continue
                 tick = time.monotonic()
                 url = f"http://127.0.0.1:{port}/lab/tree/{path.name}?reset&token={token}"  # ?reset: only this one open
@@ -334,5 +362,7 @@ if __name__ == "__main__":
                         help=f"run these only up to their widget, and drive it ({', '.join(sorted(WIDGET_CELLS))})")
     parser.add_argument("--similarity-report", action="store_true",
                         help="also (alone: only) open `grader similarity`'s HTML report of a cohort of three")
+    parser.add_argument("--math", action="store_true",
+                        help="first open every notebook and fail on any formula MathJax cannot typeset")
     args = parser.parse_args()
-    sys.exit(main(args.only, args.to_widget, args.similarity_report))
+    sys.exit(main(args.only, args.to_widget, args.similarity_report, args.math))
