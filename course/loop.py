@@ -149,11 +149,15 @@ class Monitor:
         self.show_progress, self.desc = show_progress, desc
         self._bar = None
         self._next_eval = schedule.eval_every
+        self._last_step = total_steps  # the step the loop ends at (see steps())
         self._clock = time.perf_counter()
 
     def steps(self, iterations: int, per_iteration: int = 1) -> Iterator[int]:
         """Loop iterations with a progress bar; yields the environment step reached after each
-        (``per_iteration`` steps each: the number of environments stepped together)."""
+        (``per_iteration`` steps each: the number of environments stepped together). The last one
+        is the end of training, for :meth:`evaluate_if_due`, also where ``total_steps`` is not a
+        multiple of ``per_iteration`` (the loop stops short of it, at ``iterations * per_iteration``)."""
+        self._last_step = iterations * per_iteration
         self._bar = progress(range(1, iterations + 1), desc=self.desc) if self.show_progress else None
         self._clock = time.perf_counter()
         for i in self._bar if self._bar is not None else range(1, iterations + 1):
@@ -181,8 +185,9 @@ class Monitor:
 
     def evaluate_if_due(self, step: int) -> bool:
         """Evaluate when ``step`` reached the next multiple of ``eval_every`` or the end of
-        training; returns True when the run should stop (the stop rule fired)."""
-        if step < self._next_eval and step < self.total_steps:
+        training (so the final policy is always evaluated); returns True when the run should stop
+        (the stop rule fired)."""
+        if step < self._next_eval and step < min(self.total_steps, self._last_step):
             return False
         while self._next_eval <= step:
             self._next_eval += self.schedule.eval_every

@@ -39,6 +39,16 @@ def test_monitor_evaluates_when_a_multiple_is_crossed_and_at_the_end():
     assert len(result.eval_clock) == 5 and result.train_seconds >= 0
 
 
+def test_monitor_evaluates_the_final_policy_when_the_budget_is_not_a_multiple_of_an_iteration():
+    """200 000 steps in rollouts of 2048 end at 198 656 (97 rollouts): that is the end of training,
+    and its policy is evaluated, though the step never reaches total_steps."""
+    monitor = Monitor("CartPole-v1", lambda obs: 0, EvalSchedule(eval_every=50_000, eval_episodes=1, stop_at=None),
+                      total_steps=200_000, seed=0, show_progress=False)
+    for step in monitor.steps(200_000 // 2048, per_iteration=2048):
+        monitor.evaluate_if_due(step)
+    assert monitor.result(agent=None).eval_steps.tolist() == [51_200, 100_352, 151_552, 198_656]
+
+
 def test_monitor_stop_rule_records_the_first_step():
     monitor = Monitor("CartPole-v1", lambda obs: 0, EvalSchedule(eval_every=5, eval_episodes=1, stop_at=5.0),
                       total_steps=100, seed=0, show_progress=False)

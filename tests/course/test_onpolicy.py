@@ -170,6 +170,14 @@ def test_run_on_policy_counts_steps_and_logs_episodes():
     assert r.episode_returns.sum() <= 2_000  # CartPole: reward 1 per step, finished episodes only
 
 
+def test_an_on_policy_run_evaluates_its_final_policy():
+    """1 000 steps in rollouts of 4 x 7 = 28 end at 980: the final policy is evaluated there."""
+    config = A2CConfig(n_envs=4, n_steps=7, total_steps=1_000, eval_every=500, eval_episodes=1)
+    r = train_a2c("CartPole-v1", advantages=gae_advantages, loss=a2c_loss, config=config, seed=0,
+                  show_progress=False)
+    assert r.eval_steps.tolist() == [504, 980] and len(r.logs["loss"]) == 35
+
+
 def test_pendulum_rollout_keeps_the_sampled_actions_and_clips_what_the_env_sees():
     agent = A2CAgent(*spaces("Pendulum-v1"), advantages=None, loss=None, config=A2CConfig(log_std_init=1.0))
     actions, log_probs, values = agent.act(torch.zeros(64, 3))
