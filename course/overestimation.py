@@ -49,6 +49,7 @@ from course.envs import make_env, set_sim_state
 from course.loop import LoopConfig, RunResult
 from course.offpolicy import value_estimate
 from course.plotting import percentile_band
+from course.seeds import run_seeds
 
 
 def truncation_bound(gamma: float, horizon: int, max_abs_reward: float) -> float:
@@ -251,29 +252,37 @@ def run_bias_experiment(env_id: str, trainers: Mapping[str, Callable[..., RunRes
     ``train_td3`` with the student's functions bound, e.g.
     ``functools.partial(train_td3, target=td3_target, ...)``. ``loop`` is used
     with ``record_sim_state=True`` and ``callback_every=measure_every``.
-    Replay buffers are dropped from the results unless ``keep_buffers``.
+    Replay buffers are dropped from the results unless ``keep_buffers``. The runs (one per
+    algorithm and seed) share out the cores (:func:`course.seeds.run_seeds`: the same numbers as
+    one after the other).
     """
     loop = dataclasses.replace(loop, record_sim_state=True, callback_every=measure_every)
+
+    def one_run(task: tuple[str, int]) -> tuple[RunResult, BiasProbe]:
+        name, seed = task
+        probe = BiasProbe(env_id, n_states=n_states, horizon=horizon, seed=seed, env_kwargs=env_kwargs)
+        result = trainers[name](env_id, seed=seed, loop=loop, callback=probe, show_progress=show_progress,
+                                desc=f"{name} seed {seed}", **({"env_kwargs": env_kwargs} if env_kwargs else {}))
+        probe.close()
+        probe.pool = None  # closed: nothing to send back
+        if not keep_buffers:
+            result.buffer = None
+        return result, probe
+
+    tasks = [(name, seed) for name in trainers for seed in seeds]
+    done = dict(zip(tasks, run_seeds(one_run, tasks, desc="runs", show_progress=show_progress)))
     estimate, true_value, runs, probes = {}, {}, {}, {}
     steps = None
-    for name, trainer in trainers.items():
-        estimate[name], true_value[name], runs[name], probes[name] = [], [], [], []
-        for seed in seeds:
-            probe = BiasProbe(env_id, n_states=n_states, horizon=horizon, seed=seed, env_kwargs=env_kwargs)
-            result = trainer(env_id, seed=seed, loop=loop, callback=probe, show_progress=show_progress,
-                             desc=f"{name} seed {seed}", **({"env_kwargs": env_kwargs} if env_kwargs else {}))
-            probe.close()
+    for name in trainers:
+        runs[name] = [done[(name, seed)][0] for seed in seeds]
+        probes[name] = [done[(name, seed)][1] for seed in seeds]
+        for seed, probe in zip(seeds, probes[name]):
             if steps is None:
                 steps = np.array(probe.steps)
             if not np.array_equal(probe.steps, steps):
                 raise RuntimeError(f"{name} seed {seed} measured at other steps (did a run stop early?)")
-            if not keep_buffers:
-                result.buffer = None
-            estimate[name].append(probe.mean_estimate)
-            true_value[name].append(probe.mean_true)
-            runs[name].append(result)
-            probes[name].append(probe)
-        estimate[name], true_value[name] = np.stack(estimate[name]), np.stack(true_value[name])
+        estimate[name] = np.stack([p.mean_estimate for p in probes[name]])
+        true_value[name] = np.stack([p.mean_true for p in probes[name]])
     return BiasExperiment(env_id, list(seeds), steps, estimate, true_value, runs, probes)
 
 
