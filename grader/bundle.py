@@ -3,8 +3,9 @@
 ``grader bundle OUT`` copies what a student needs -- notebooks/, course/, the
 grader with its public checks, the set-up files -- and removes, with one
 :mod:`ast` pass over each suite file, every check declared
-``visibility="hidden"``. Nothing else changes: the in-notebook ``check()``
-then runs exactly the public checks that the full grader runs.
+``visibility="hidden"``, and from each suite's ``EQUATION_CHECKS`` the names of those checks.
+Nothing else changes: the in-notebook ``check()`` then runs exactly the public checks that the
+full grader runs.
 
 Its README is the student's (``docs/student_README.md``: set-up, the notebooks, ``check()``,
 handing in, ``grader doctor``), not the repository's, whose instructor and contributor sections
@@ -18,7 +19,7 @@ import ast
 import shutil
 from pathlib import Path
 
-from grader.registry import SUITES_DIR, check_decorator
+from grader.registry import SUITES_DIR, check_decorator, load_suite
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 SHIPPED = ("course", "grader", "notebooks", "pyproject.toml", "dev")
@@ -45,6 +46,20 @@ def strip_hidden_checks(source: str) -> str:
             drop.update(range(start - 1, node.end_lineno))
     kept = [line for i, line in enumerate(lines) if i not in drop]
     return "\n".join(kept)
+
+
+def strip_hidden_equation_checks(source: str, public: set[tuple[str, str]]) -> str:
+    """A suite's ``__init__.py`` whose ``EQUATION_CHECKS`` names only the ``public`` checks,
+    ``(exercise, check name)`` pairs (the bundle has no others)."""
+    tree = ast.parse(source)
+    lines = source.split("\n")
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and [getattr(t, "id", None) for t in node.targets] == ["EQUATION_CHECKS"]:
+            declared = ast.literal_eval(node.value)
+            kept = {ex: tuple(n for n in names if (ex, n) in public) for ex, names in declared.items()}
+            body = "".join(f"\n    {ex!r}: {names!r}," for ex, names in kept.items())
+            lines[node.lineno - 1:node.end_lineno] = f"EQUATION_CHECKS = {{{body}\n}}".split("\n")
+    return "\n".join(lines)
 
 
 def notebooks_table(readme: str) -> str:
@@ -75,4 +90,8 @@ def write_bundle(out: Path) -> Path:
     (out / "README.md").write_text(student_readme())
     for file in (out / "grader" / SUITES_DIR.name).rglob("test_*.py"):
         file.write_text(strip_hidden_checks(file.read_text()))
+    for init in (out / "grader" / SUITES_DIR.name).glob("nb*/__init__.py"):
+        public = {(c.spec.exercise, c.name) for c in load_suite(init.parent.name, extended=True).checks
+                  if c.spec.visibility == "public"}
+        init.write_text(strip_hidden_equation_checks(init.read_text(), public))
     return out

@@ -93,6 +93,11 @@ def check(*, exercise: str, points: float, visibility: Visibility, message: str,
     return decorate
 
 
+def check_title(check_name: str) -> str:
+    """A check's name as reports write it: ``test_terminal_states`` -> "terminal states"."""
+    return check_name.removeprefix("test_").replace("_", " ")
+
+
 def calls(fn: Callable, arg_tuples) -> list:
     """``[fn(*args) for args in arg_tuples]``, in order. When graded, ``fn`` runs in the student
     process and this is one round trip instead of one per call: use it for checks that call a

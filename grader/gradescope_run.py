@@ -26,14 +26,11 @@ import time
 from pathlib import Path
 
 from grader.batch import Item, default_jobs, discover, grade_batch, student_of
+from grader.checks import check_title
 from grader.registry import Suite, suite_for_notebook
 from grader.runner import SubmissionReport, unreadable_report
 
 VISIBILITY = {"public": "visible", "hidden": "after_published"}
-
-
-def _title(check_name: str) -> str:
-    return check_name.removeprefix("test_").replace("_", " ")
 
 
 def results(report: SubmissionReport, elapsed_s: float, notes: list[str]) -> dict:
@@ -41,7 +38,7 @@ def results(report: SubmissionReport, elapsed_s: float, notes: list[str]) -> dic
     tests = []
     for ex in report.exercises:
         for c in ex.checks:
-            tests.append({"name": f"{ex.name}: {_title(c.name)}", "score": c.points, "max_score": c.possible,
+            tests.append({"name": f"{ex.name}: {check_title(c.name)}", "score": c.points, "max_score": c.possible,
                           "output": c.feedback or ("passed" if c.status == "passed" else c.status),
                           "visibility": VISIBILITY[c.visibility]})
     lines = [f"{report.notebook}: {report.points:g} / {report.possible:g} points "

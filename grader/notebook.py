@@ -5,6 +5,10 @@ notebook, in the notebook's own process (no sandbox: it is the student's own
 kernel, and an infinite loop there can be interrupted as usual), and prints a
 short pass/fail list with the teaching message of each failure. The same
 check definitions, hidden ones included, are what ``grader check`` runs.
+
+No points here, so no rule of partial credit either; but where a public check of the exercise's
+equation failed, a public property check that passed says that it will count only once the
+equation is right (:func:`grader.runner.partial_credit`), so that the student fixes that first.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import io
 import sys
 
 from grader.registry import Suite, load_suite, suite_keys
+from grader.checks import check_title
 
 
 def _suite_of(exercise: str) -> Suite:
@@ -65,11 +70,14 @@ def check(exercise: str, namespace: dict | None = None) -> CheckReport:
         return CheckReport(exercise, [f"{exercise}: not implemented yet (it raises NotImplementedError)"],
                            0, len(by_name))
     lines, passed = [], 0
+    equation = set(suite.equation_checks_for(exercise))
+    wrong = any(by_name[n] != "passed" for n in equation & set(by_name))
     for name, status in by_name.items():
-        title = name.removeprefix("test_").replace("_", " ")
+        title = check_title(name)
         if status == "passed":
             passed += 1
-            lines.append(f"  ok    {title}")
+            later = "  (counts once your values are right: see the failures)" if wrong and name not in equation else ""
+            lines.append(f"  ok    {title}{later}")
         else:
             lines.append(f"  FAIL  {title}: {specs[name].message}")
             if detail[name]:

@@ -2,8 +2,15 @@
 
 Layout: one suite per notebook, ``grader/suites/nbNN_<name>/`` for
 ``notebooks/NN_<name>.ipynb`` and ``solutions/nbNN_<name>.py``. The suite's
-``__init__.py`` declares ``EXERCISES`` (in notebook order) and may set
-``MEMORY_LIMIT_MB``; its ``test_*.py`` files hold ``@check``-decorated tests.
+``__init__.py`` declares ``EXERCISES`` (in notebook order) and ``EQUATION_CHECKS`` (per
+exercise, the checks that test its equation: see :func:`partial_credit` in :mod:`grader.runner`),
+and may set ``MEMORY_LIMIT_MB``; its ``test_*.py`` files hold ``@check``-decorated tests.
+
+Every check of an exercise is either a check of its *equation* (the values it computes, what
+carries a gradient and what stays fixed) or of a *property* around it (shapes, inputs left
+unchanged, ties, the rng used, side effects, a training run). ``EQUATION_CHECKS`` names the
+first kind; every other check is of the second. A learning check (``after_others=True``) is
+always a property check: it runs only after every other check passed.
 
 The grader's own process reads all of this with :mod:`ast`: deciding points
 never requires importing (let alone running) anything a submission touches,
@@ -36,6 +43,7 @@ class Suite:
     exercises: tuple[str, ...]
     checks: tuple[Check, ...]
     memory_limit_mb: int
+    equation_checks: tuple[tuple[str, tuple[str, ...]], ...] = ()  # (exercise, check names): EQUATION_CHECKS
 
     @property
     def notebook(self) -> str:
@@ -48,6 +56,10 @@ class Suite:
 
     def checks_for(self, exercise: str) -> tuple[Check, ...]:
         return tuple(c for c in self.checks if c.spec.exercise == exercise)
+
+    def equation_checks_for(self, exercise: str) -> tuple[str, ...]:
+        """The names of the checks that test ``exercise``'s equation (the others test properties)."""
+        return dict(self.equation_checks).get(exercise, ())
 
     def points_for(self, exercise: str) -> float:
         return sum(c.spec.points for c in self.checks_for(exercise))
@@ -108,8 +120,8 @@ def _load_suite(key: str, extended: bool) -> Suite:
         raise KeyError(f"no grader suite {key!r} (looked for {init})")
     meta = _literal_assignments(ast.parse(init.read_text()))
     exercises = tuple(meta["EXERCISES"])
-    checks = [c for f in sorted(folder.glob("test_*.py")) for c in parse_checks(f)
-              if extended or c.spec.tier == "standard"]
+    every = [c for f in sorted(folder.glob("test_*.py")) for c in parse_checks(f)]  # both tiers
+    checks = [c for c in every if extended or c.spec.tier == "standard"]
     names = [(c.spec.exercise, c.name) for c in checks]
     if len(set(names)) != len(names):
         raise ValueError(f"suite {key}: check names must be unique within an exercise")
@@ -118,7 +130,35 @@ def _load_suite(key: str, extended: bool) -> Suite:
         raise ValueError(f"suite {key}: checks for undeclared exercises {sorted(unknown)}")
     order = {ex: i for i, ex in enumerate(exercises)}
     checks.sort(key=lambda c: order[c.spec.exercise])  # stable: file order within an exercise
-    return Suite(key, exercises, tuple(checks), int(meta.get("MEMORY_LIMIT_MB", DEFAULT_MEMORY_LIMIT_MB)))
+    equations = _equation_checks(key, meta.get("EQUATION_CHECKS"), exercises, every)
+    return Suite(key, exercises, tuple(checks), int(meta.get("MEMORY_LIMIT_MB", DEFAULT_MEMORY_LIMIT_MB)),
+                 equations)
+
+
+def _equation_checks(key: str, declared, exercises: tuple[str, ...], checks: list[Check]
+                     ) -> tuple[tuple[str, tuple[str, ...]], ...]:
+    """``EQUATION_CHECKS`` validated: a dict literal with one entry per exercise, each naming checks
+    of that exercise (either tier) that are not learning checks. (The student bundle keeps only
+    the public names, so an entry may be empty there; tests/grader/test_registry.py holds the
+    repository's suites to at least one equation check per exercise.)"""
+    if not isinstance(declared, dict) or set(declared) != set(exercises):
+        raise ValueError(f"suite {key}: EQUATION_CHECKS must be a dict literal with one entry per exercise "
+                         f"of EXERCISES, each a tuple of the checks that test its equation")
+    out = []
+    for ex in exercises:
+        names = tuple(declared[ex])
+        if not all(isinstance(n, str) for n in names) or len(set(names)) != len(names):
+            raise ValueError(f"suite {key}: EQUATION_CHECKS[{ex!r}] must be a tuple of distinct check names")
+        own = {c.name: c for c in checks if c.spec.exercise == ex}
+        unknown = [n for n in names if n not in own]
+        if unknown:
+            raise ValueError(f"suite {key}: EQUATION_CHECKS[{ex!r}] names no check of {ex}: {unknown}")
+        learning = [n for n in names if own[n].spec.after_others]
+        if learning:
+            raise ValueError(f"suite {key}: EQUATION_CHECKS[{ex!r}] names learning checks {learning}: "
+                             "they run only after every other check passed, so they are property checks")
+        out.append((ex, names))
+    return tuple(out)
 
 
 def suite_keys() -> list[str]:

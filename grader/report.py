@@ -5,14 +5,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from grader.checks import check_title
 from grader.runner import SubmissionReport
 
 _MARK = {"passed": "PASS", "failed": "FAIL", "error": "ERROR", "timeout": "TIMEOUT",
-         "not_implemented": "TODO", "not_run": "----"}
-
-
-def _title(check_name: str) -> str:
-    return check_name.removeprefix("test_").replace("_", " ")
+         "not_implemented": "TODO", "not_run": "----", "not_counted": "NOT COUNTED"}
 
 
 def _pts(x: float) -> str:
@@ -31,7 +28,7 @@ def format_text(report: SubmissionReport, verbose: bool = True) -> str:
         if not verbose or ex.status in ("missing", "not_implemented", "syntax_error", "load_error", "sandbox_error"):
             continue
         for c in ex.checks:
-            lines.append(f"    [{_MARK.get(c.status, c.status)}] {_title(c.name)} ({c.visibility}, "
+            lines.append(f"    [{_MARK.get(c.status, c.status)}] {check_title(c.name)} ({c.visibility}, "
                          f"{_pts(c.points)}/{_pts(c.possible)})")
             if c.feedback:
                 lines.append(f"           {c.feedback}")

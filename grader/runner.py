@@ -4,21 +4,31 @@ Points are awarded here, in the grader's process, from the catalogue
 (:mod:`grader.registry`) and the validated records of the exercise's judge, the
 trusted process that ran the checks on what the student's functions did (see
 :mod:`grader.protocol`): a check earns its points only if every record for it
-says ``passed``. A problem with one exercise -- a stub, a syntax error, a crash,
-a timeout, a hostile cell -- costs that exercise only; a problem with the file
-costs that submission only.
+says ``passed``, and then only as far as the rule of partial credit allows
+(:func:`partial_credit`: a wrong equation keeps at most half of its exercise).
+A problem with one exercise -- a stub, a syntax error, a crash, a timeout, a
+hostile cell -- costs that exercise only; a problem with the file costs that
+submission only.
 """
 
 from __future__ import annotations
 
+import math
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
+from fractions import Fraction
 from pathlib import Path
 
-from grader.checks import time_scale
+from grader.checks import check_title, time_scale
 from grader.extract import Exercise, Status, Submission, SubmissionError, read_submission
 from grader.registry import Suite, load_suite, suite_for_notebook, suite_keys
 from grader.sandbox import run_judge
+
+
+# What a check's line in a report can say. The judge's records carry the first six
+# (grader.protocol.STATUSES); "not_counted" is decided here, by partial_credit: the check passed, but it
+# tests a property of an exercise whose equation is wrong, so it earns nothing yet.
+CHECK_STATUSES = ("passed", "failed", "error", "timeout", "not_implemented", "not_run", "not_counted")
 
 
 @dataclass
@@ -27,7 +37,7 @@ class CheckResult:
     points: float  # earned
     possible: float
     visibility: str
-    status: str  # passed / failed / error / timeout / not_implemented / not_run
+    status: str  # passed / failed / error / timeout / not_implemented / not_run / not_counted (see CHECK_STATUSES)
     feedback: str = ""  # what the student reads; empty when passed
 
 
@@ -177,11 +187,48 @@ def grade_exercise(suite: Suite, sub: Submission, ex: Exercise) -> ExerciseRepor
         running = next((r for r in results if r.status == "not_run"), None)
         if running is not None:
             running.status = "timeout"
-    passed = sum(r.status == "passed" for r in results)
+    passed = sum(r.status in ("passed", "not_counted") for r in results)
     summary = f"{passed}/{len(results)} checks passed"
+    why = partial_credit(suite, name, results)
+    if why:
+        summary += f"; {why}"
     if outcome.stopped:
         summary += f"; {outcome.stopped}"
     return ExerciseReport(name, "stopped" if outcome.stopped else "graded", summary, results)
+
+
+def partial_credit(suite: Suite, exercise: str, results: list[CheckResult]) -> str:
+    """The rule of partial credit, applied in place to an exercise's verdicts; returns what the
+    exercise's summary line says about it ("" when the equation is right).
+
+    The exercise's checks are of its equation (``EQUATION_CHECKS`` in the suite) or of a property
+    around it. While any check of the equation has not passed, (1) a property check that passed
+    earns nothing and reads ``not_counted``, "counts once your values are right"; (2) the checks of
+    the equation that passed keep at most half of the exercise's points between them, scaled down in
+    proportion (to hundredths of a point) where they would hold more. So an answer wrong in its
+    equation keeps at most half the exercise, and one right in its equation and wrong in a detail
+    loses only the checks of that detail. Learning checks are property checks that the judge has
+    already gated (``after_others``): they did not run unless every other check passed."""
+    equation = set(suite.equation_checks_for(exercise))
+    wrong = [r for r in results if r.name in equation and r.status != "passed"]
+    if not wrong:
+        return ""
+    failed = ", ".join(check_title(r.name) for r in wrong)
+    held = 0
+    for r in results:
+        if r.name not in equation and r.status == "passed":
+            r.status, r.points, held = "not_counted", 0.0, held + 1
+            r.feedback = f"counts once your values are right (the checks of the equation that failed: {failed})"
+    half = Fraction(sum(r.possible for r in results)) / 2
+    counted = [r for r in results if r.status == "passed"]
+    kept = sum(Fraction(r.points) for r in counted)
+    if kept > half:
+        for r, cents in zip(counted, _shares(half, [Fraction(r.points) for r in counted])):
+            r.points = cents / 100
+            r.feedback = (f"scaled to {r.points:g} of {r.possible:g}: while a check of the equation fails, the "
+                          f"exercise keeps at most half of its points ({float(half):g} of {float(2 * half):g})")
+    why = f"the equation is wrong ({failed}): at most half of the points"
+    return why + (f", and {held} property check{'s' if held > 1 else ''} not counted" if held else "")
 
 
 def _verdict(check, records: list[dict], stopped: str) -> CheckResult:
@@ -205,3 +252,15 @@ def _verdict(check, records: list[dict], stopped: str) -> CheckResult:
     if show_detail:
         feedback += f" [{worst['detail']}]"
     return CheckResult(check.name, 0.0, spec.points, spec.visibility, worst["status"], feedback)
+
+
+def _shares(total: Fraction, weights: list[Fraction]) -> list[int]:
+    """``total`` split in proportion to ``weights``, in hundredths, each share rounded down and the
+    hundredths left over given to the largest remainders: the shares add up to ``total`` (rounded down
+    to a hundredth), never more."""
+    exact = [100 * total * w / sum(weights) for w in weights]
+    cents = [math.floor(x) for x in exact]
+    by_remainder = sorted(range(len(exact)), key=lambda i: exact[i] - cents[i], reverse=True)
+    for i in by_remainder[:math.floor(100 * total) - sum(cents)]:
+        cents[i] += 1
+    return cents

@@ -14,7 +14,9 @@ Given a CSV without its reports, it shows the score distributions and says what 
 Two denominators, both printed: a check's *pass rate* counts every submission of the notebook
 (an untouched stub or an unreadable file passes nothing); a *failure share* counts only the
 submissions whose answer the check judged (passed, failed, error or timeout), so that
-students who did not attempt the exercise do not dilute "who made this mistake".
+students who did not attempt the exercise do not dilute "who made this mistake". A check that
+passed but did not count (``not_counted``: a property check of an exercise whose equation is wrong,
+see :func:`grader.runner.partial_credit`) counts as passed here, and the line says how many.
 """
 
 from __future__ import annotations
@@ -24,10 +26,12 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from grader.checks import check_title
 from grader.gradebook import HEAD, TAIL, read_reports, read_rows, sidecar
 from grader.registry import load_suite, suite_keys
 
-JUDGED = ("passed", "failed", "error", "timeout")
+PASSED = ("passed", "not_counted")
+JUDGED = (*PASSED, "failed", "error", "timeout")
 WRONG = ("failed", "error", "timeout")
 BUCKETS = ("0", "<25%", "<50%", "<75%", "<100%", "full")
 
@@ -47,6 +51,10 @@ class CheckStat:
     @property
     def wrong(self) -> int:
         return sum(self.statuses[s] for s in WRONG)
+
+    @property
+    def passed(self) -> int:
+        return sum(self.statuses[s] for s in PASSED)
 
 
 @dataclass
@@ -184,16 +192,17 @@ def format_stats(stats: CohortStats, top: int = 10) -> str:
             for (exn, name), cs in st.checks.items():
                 if exn != ex.name:
                     continue
-                title = name.removeprefix("test_").replace("_", " ")
-                lines.append(f"    {title:<46} {cs.visibility:<6} passed by {_pct(cs.statuses['passed'], st.submissions):>4}"
-                             f" of {st.submissions}; wrong in {cs.wrong} of {cs.judged} judged")
+                title = check_title(name)
+                held = f" ({cs.statuses['not_counted']} not counted)" if cs.statuses["not_counted"] else ""
+                lines.append(f"    {title:<46} {cs.visibility:<6} passed by {_pct(cs.passed, st.submissions):>4}"
+                             f" of {st.submissions}{held}; wrong in {cs.wrong} of {cs.judged} judged")
                 if cs.wrong:
                     failures.append((cs.wrong / cs.judged, cs.wrong, st.notebook, cs))
         lines.append("")
     if failures:
         lines.append("Most frequent failures (share of the submissions each check judged):")
         for share, n, nb, cs in sorted(failures, key=lambda f: (-f[0], -f[1]))[:top]:
-            title = cs.name.removeprefix("test_").replace("_", " ")
+            title = check_title(cs.name)
             lines.append(f"  {100 * share:3.0f}% ({n}/{cs.judged})  {nb} {cs.exercise}: {title}")
             if cs.message:
                 lines.append(textwrap.fill(cs.message, 100, initial_indent=" " * 8, subsequent_indent=" " * 8))

@@ -68,3 +68,30 @@ def test_stubs_are_signature_docstring_and_raise():
         """raise NotImplementedError('exercise 3: write `greedy_policy` in place of this line, run its cell, """
         """then check("greedy_policy")')""")
     assert "argmax" not in stub.split('"""')[-1]  # no solution code after the docstring
+
+
+@pytest.mark.parametrize("suite", [load_suite(k, extended=True) for k in suite_keys()], ids=lambda s: s.key)
+def test_every_exercise_declares_the_checks_of_its_equation(suite):
+    """EQUATION_CHECKS (grader/runner.py: partial_credit): at least one check of the standard tier
+    per exercise tests its equation, so that every answer is held to the rule."""
+    for ex in suite.exercises:
+        standard = {c.name for c in suite.checks_for(ex) if c.spec.tier == "standard"}
+        assert set(suite.equation_checks_for(ex)) & standard, f"{suite.key} {ex}: no equation check"
+
+
+def test_equation_checks_are_validated():
+    from grader.registry import _equation_checks
+
+    suite = load_suite("nb01_mdp")
+    good = dict(suite.equation_checks)
+    checks = list(suite.checks)
+    assert _equation_checks("nb01_mdp", good, suite.exercises, checks) == suite.equation_checks
+    for bad in (None, {**good, "extra": ()}, {k: v for k, v in good.items() if k != "greedy_policy"},
+                {**good, "greedy_policy": ("test_no_such_check",)},
+                {**good, "greedy_policy": ("test_terminal_states",)}):  # a check of another exercise
+        with pytest.raises(ValueError):
+            _equation_checks("nb01_mdp", bad, suite.exercises, checks)
+    q = load_suite("nb02_tabular_q_learning")
+    learning = {**dict(q.equation_checks), "sarsa_update": ("test_learns_safe_cliff_path",)}
+    with pytest.raises(ValueError, match="learning checks"):
+        _equation_checks("nb02", learning, q.exercises, list(q.checks))

@@ -32,10 +32,13 @@ def _optimal_value(reference, mdp):
 @check(exercise="greedy_policy", points=2, visibility="public",
        message="In the two-state MDP with V = [2, 0] (gamma = 0.5), staying (action 0: 1 + 0.5 * 2 = 2) "
                "beats leaving (action 1: 0), so state 0 must get action 0. With V = [-4, 0] staying is worth "
-               "1 + 0.5 * (-4) = -1 and leaving 0, so state 0 must get action 1.")
+               "1 + 0.5 * (-4) = -1 and leaving 0, so state 0 must get action 1. With V = [-1.5, 0] the discount "
+               "decides: staying is worth 1 + 0.5 * (-1.5) = 0.25 > 0, so action 0 (without gamma, 1 - 1.5 = -0.5 "
+               "would pick leaving).")
 def test_hand_computed(submission):
     assert _actions(submission, two_state_mdp(0.5), np.array([2.0, 0.0]))[0] == 0, "V = [2, 0]"
     assert _actions(submission, two_state_mdp(0.5), np.array([-4.0, 0.0]))[0] == 1, "V = [-4, 0]"
+    assert _actions(submission, two_state_mdp(0.5), np.array([-1.5, 0.0]))[0] == 0, "V = [-1.5, 0]: gamma counts"
 
 
 @check(exercise="greedy_policy", points=1, visibility="public",
