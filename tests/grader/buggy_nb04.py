@@ -42,6 +42,12 @@ def _adv(advantages: str = "(returns - baseline).detach()",
 
 ALL = "ALL"  # in place of the checks that must fail: every check must, the exercise scores 0 (a non-answer)
 
+# Wrong in a detail, right in the equation: caught by property checks only, so they may keep more than
+# half of their exercise. Every other bug is a wrong equation and keeps at most half (test_buggy_answers.py).
+DETAILS = {
+    "no eps: nan when every advantage is the same",
+}
+
 BUGS = [
     # -------------------------------------------------- reward_to_go
     ("reward_to_go", "the sum runs across episode boundaries (no flag read)", _rtg(reset="pass"),

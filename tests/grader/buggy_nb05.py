@@ -40,6 +40,14 @@ def _gauss(log_prob: str = "torch.distributions.Normal(mean_r, sigma).log_prob(a
 
 ALL = "ALL"  # in place of the checks that must fail: every check must, the exercise scores 0 (a non-answer)
 
+# Wrong in a detail, right in the equation: caught by property checks only, so they may keep more than
+# half of their exercise. Every other bug is a wrong equation and keeps at most half (test_buggy_answers.py).
+DETAILS = {
+    "backward() on mean Q: right numbers, but the critic's .grad filled",
+    "draws from the global generator, not the one given",
+    "backward() on the surrogate: the critic's .grad filled",
+}
+
 BUGS = [
     # -------------------------------------------------- dpg_gradient
     ("dpg_gradient", "the gradient of the actor's loss -Q (descent direction), not of J",

@@ -9,6 +9,18 @@ PRELUDE = ("import numpy as np\nimport torch\nimport torch.nn.functional as F\n\
 
 ALL = "ALL"  # in place of the checks that must fail: every check must, the exercise scores 0 (a non-answer)
 
+# Wrong in a detail, right in the equation: caught by property checks only, so they may keep more than
+# half of their exercise. Every other bug is a wrong equation and keeps at most half (test_buggy_answers.py).
+DETAILS = {
+    "OU noise from the global np.random",
+    "OU step modifies x in place",
+    "one noise draw shared by all dimensions",
+    "returns a new network instead of updating target",
+    "soft update without torch.no_grad",
+    "moves the online network too",
+    "backward inside the loss",
+}
+
 BUGS = [
     ("ou_noise_step", "OU noise without sqrt(dt)", """
         def ou_noise_step(x, kappa, x_bar, sigma, dt, rng):

@@ -38,6 +38,12 @@ def _diagnostics(kl: str = "((rho - 1.0) - log_rho).mean()", frac: str = "((rho 
 
 ALL = "ALL"  # in place of the checks that must fail: every check must, the exercise scores 0 (a non-answer)
 
+# Wrong in a detail, right in the equation: caught by property checks only, so they may keep more than
+# half of their exercise. Every other bug is a wrong equation and keeps at most half (test_buggy_answers.py).
+DETAILS = {
+    "probabilities divided (underflow for unlikely actions)",
+}
+
 BUGS = [
     # -------------------------------------------------- probability_ratio
     ("probability_ratio", "upside down: old over new", _ratio("torch.exp(old_log_probs - new_log_probs)"),

@@ -4,8 +4,14 @@ correct answers written differently from solutions/ get full marks.
 Notebooks 01-02 list their cases here; later notebooks each have a module
 ``buggy_nbNN.py`` next to this file defining ``NOTEBOOK``, ``PRELUDE`` (the
 imports a submission would have), ``BUGS`` as ``(exercise, what is wrong,
-source, checks that must fail -- or ``ALL``: every check, for a non-answer that must score 0)``
-and ``CORRECT`` as ``(exercise, source)``.
+source, checks that must fail -- or ``ALL``: every check, for a non-answer that must score 0)``,
+``CORRECT`` as ``(exercise, source)`` and, optionally, ``DETAILS``: the bugs that are wrong in a
+detail, not in the equation.
+
+The rule of partial credit (grader/runner.py: partial_credit), tested over every bug case: a bug is
+a wrong equation unless ``DETAILS`` names it, and a wrong equation keeps at most half of its
+exercise's points (at least one check of the equation catches it); a detail is caught by property
+checks alone, every check of the equation passing; a correct alternative keeps full marks.
 """
 
 import importlib
@@ -127,6 +133,42 @@ BUGS = [
             Q[t.state, t.action] += alpha * delta
             return float(delta)
         """, {"test_terminated_vs_truncated"}),
+    # ------------------- wrong in the idea, yet kept most of their points before the rule of partial credit (#29)
+    ("01_mdp", "policy_evaluation", "a fixed number of sweeps instead of the tolerance", """
+        def policy_evaluation(mdp, policy, tol=1e-10):
+            V = np.zeros(mdp.n_states)
+            for _ in range(100):
+                V = np.where(mdp.terminal, 0.0, np.sum(policy * (mdp.R + mdp.gamma * mdp.P @ V), axis=1))
+            return V
+        """, {"test_matches_exact_solution_on_random_mdps"}),
+    ("01_mdp", "policy_evaluation", "terminal values zeroed only at the end", """
+        def policy_evaluation(mdp, policy, tol=1e-10):
+            V = np.zeros(mdp.n_states)
+            while True:
+                V_new = np.sum(policy * (mdp.R + mdp.gamma * mdp.P @ V), axis=1)
+                if np.max(np.abs(V_new - V)) < tol:
+                    return np.where(mdp.terminal, 0.0, V_new)
+                V = V_new
+        """, {"test_terminal_states", "test_hand_computed_stochastic_policy"}),
+    ("01_mdp", "bellman_optimality_backup", "Gauss-Seidel: each state backed up from the values already updated", """
+        def bellman_optimality_backup(mdp, V):
+            V = np.where(mdp.terminal, 0.0, V)
+            for s in range(mdp.n_states):
+                V[s] = 0.0 if mdp.terminal[s] else np.max(mdp.R[s] + mdp.gamma * mdp.P[s] @ V)
+            return V
+        """, {"test_matches_definition_on_random_mdps", "test_terminal_states"}),
+    ("01_mdp", "greedy_policy", "one-step lookahead without the discount", """
+        def greedy_policy(mdp, V):
+            V = np.where(mdp.terminal, 0.0, V)
+            return np.where(mdp.terminal, 0, np.argmax(mdp.R + mdp.P @ V, axis=1)).astype(np.int64)
+        """, {"test_hand_computed"}),
+    ("02_tabular_q_learning", "sarsa_update", "bootstraps when terminated and truncated together", """
+        def sarsa_update(Q, t, next_action, alpha, gamma):
+            stop = t.terminated and not t.truncated
+            delta = t.reward + (0.0 if stop else gamma * Q[t.next_state, next_action]) - Q[t.state, t.action]
+            Q[t.state, t.action] += alpha * delta
+            return float(delta)
+        """, {"test_terminated_vs_truncated", "test_matches_reference_on_random_transitions"}),
     # -------------------------------------------------- non-answers (ALL: every check fails)
     ("01_mdp", "policy_evaluation", "policy_evaluation left empty (returns None)", """
         def policy_evaluation(mdp, policy, tol=1e-10):
@@ -205,6 +247,9 @@ BUGS = [
         """, ALL),
 ]
 
+# Right in the equation, wrong in a detail (see the module docstring); every other bug is a wrong equation.
+DETAILS = {"02_tabular_q_learning": {"uses the global np.random"}}
+
 # Correct answers in another style than solutions/ (loops, other tie-breaking code).
 CORRECT = [
     ("01_mdp", "policy_evaluation", """
@@ -257,6 +302,10 @@ for _module in sorted(Path(__file__).parent.glob("buggy_nb*.py")):
     PRELUDES[_cases.NOTEBOOK] = _cases.PRELUDE
     BUGS += [(_cases.NOTEBOOK, *case) for case in _cases.BUGS]
     CORRECT += [(_cases.NOTEBOOK, *case) for case in _cases.CORRECT]
+    DETAILS[_cases.NOTEBOOK] = set(getattr(_cases, "DETAILS", ()))
+
+
+BUG_IDS = [f"nb{b[0][:2]}-{b[2]}" for b in BUGS]  # -k nb07 selects a notebook's cases
 
 
 @pytest.fixture(scope="module")
@@ -281,7 +330,7 @@ def graded(request, tmp_path_factory):
         return dict(pool.map(grade_case, enumerate(sorted(sources))))
 
 
-@pytest.mark.parametrize("notebook, exercise, bug, source, must_fail", BUGS, ids=[b[2] for b in BUGS])
+@pytest.mark.parametrize("notebook, exercise, bug, source, must_fail", BUGS, ids=BUG_IDS)
 def test_bug_is_caught_by_the_check_that_names_it(graded, notebook, exercise, bug, source, must_fail):
     ex = graded[notebook, exercise, source]
     failed = {c.name for c in ex.checks if c.status != "passed"}
@@ -292,6 +341,27 @@ def test_bug_is_caught_by_the_check_that_names_it(graded, notebook, exercise, bu
         assert must_fail <= failed, f"{bug}: expected {must_fail} to fail, failed: {failed}"
     assert ex.points < load_suite("nb" + notebook).points_for(exercise)
     assert all(c.feedback for c in ex.checks if c.status != "passed")
+
+
+@pytest.mark.parametrize("notebook, exercise, bug, source, must_fail", BUGS, ids=BUG_IDS)
+def test_a_wrong_equation_keeps_at_most_half(graded, notebook, exercise, bug, source, must_fail):
+    """The rule of partial credit; and a bug declared a detail is one: no check of the equation fails."""
+    ex = graded[notebook, exercise, source]
+    suite = load_suite("nb" + notebook)
+    equation = set(suite.equation_checks_for(exercise))
+    wrong = {c.name for c in ex.checks if c.status != "passed"} & equation
+    if bug in DETAILS.get(notebook, ()):
+        assert not wrong, f"{bug}: declared a detail, but checks of the equation fail: {wrong}"
+        return
+    half = suite.points_for(exercise) / 2
+    assert wrong, f"{bug}: a wrong equation that passes every check of the equation ({ex.points:g} points)"
+    assert ex.points <= half + 1e-9, f"{bug}: {ex.points:g} points, more than half ({half:g})"
+    assert not [c.name for c in ex.checks if c.name not in equation and c.points > 0]
+
+
+def test_details_name_bugs():
+    names = {(b[0], b[2]) for b in BUGS}
+    assert all((nb, bug) in names for nb, bugs in DETAILS.items() for bug in bugs)
 
 
 # What the feedback of a public check must say about a bug (the student reads it in the notebook's check()).
@@ -306,7 +376,8 @@ def test_feedback_names_the_mistake(graded, notebook, exercise, bug, source, tex
     assert feedback, f"{bug}: no check's feedback says {text!r}: {[c.feedback for c in ex.checks]}"
 
 
-@pytest.mark.parametrize("notebook, exercise, source", CORRECT, ids=[f"{c[1]}-alternative" for c in CORRECT])
+@pytest.mark.parametrize("notebook, exercise, source", CORRECT,
+                         ids=[f"nb{c[0][:2]}-{c[1]}-alternative" for c in CORRECT])
 def test_correct_alternative_gets_full_marks(graded, notebook, exercise, source):
     ex = graded[notebook, exercise, source]
     assert ex.points == load_suite("nb" + notebook).points_for(exercise), [c.feedback for c in ex.checks]

@@ -63,7 +63,8 @@ def test_labyrinth_shortest_path_policy(submission):
 @check(exercise="policy_evaluation", points=2, visibility="hidden",
        message="Your values differ from the exact solution of the Bellman expectation equation on "
                "random MDPs with stochastic policies. Weight each action's one-step return by "
-               "pi(a|s), and discount the next state's value by gamma.")
+               "pi(a|s), discount the next state's value by gamma, and sweep until no state changes by tol "
+               "(with gamma = 0.99, a fixed hundred sweeps are far from converged).")
 def test_matches_exact_solution_on_random_mdps(submission):
     for i, mdp in enumerate(seeded_random_mdps()):
         pi = random_policy(mdp.n_states, mdp.n_actions, seed=i)

@@ -3,7 +3,7 @@
 import numpy as np
 
 from course.tabular import Transition
-from grader.checks import check
+from grader.checks import Hint, check
 from grader.suites.nb02_tabular_q_learning.transitions import (as_finite_td_error, cliff_greedy_returns, random_cases,
                                                                 small_table)
 
@@ -34,7 +34,8 @@ def test_uses_next_action_not_max(submission):
 
 @check(exercise="sarsa_update", points=2, visibility="hidden",
        message="Only t.terminated stops the bootstrap: a terminal s' contributes nothing, while a "
-               "truncated episode (time limit) still bootstraps from Q(s', a').")
+               "truncated episode (time limit) still bootstraps from Q(s', a'). An episode can be both (the "
+               "last step reached the goal): terminated wins, s' is terminal.")
 def test_terminated_vs_truncated(submission):
     Q = small_table()
     assert abs(_update(submission, Q, Transition(0, 1, 2.0, 1, True, False), 1, 0.5, 0.9) - 2.0) < 1e-9
@@ -42,6 +43,10 @@ def test_terminated_vs_truncated(submission):
     Q = small_table()
     assert abs(_update(submission, Q, Transition(0, 1, 2.0, 1, False, True), 1, 0.5, 0.9) - 4.7) < 1e-9
     assert abs(Q[0, 1] - 2.35) < 1e-9, "Q[0, 1] after a truncated transition"
+    Q = small_table()
+    if abs(_update(submission, Q, Transition(0, 1, 2.0, 1, True, True), 1, 0.5, 0.9) - 2.0) > 1e-9:
+        raise Hint("a transition both terminated and truncated (the goal reached on the time limit's last step) "
+                   "bootstrapped: s' is terminal, so the target is r alone; test t.terminated, whatever t.truncated")
 
 
 @check(exercise="sarsa_update", points=2, visibility="hidden",
