@@ -98,6 +98,12 @@ BUGS = [
             next_q = target_critic(batch.next_obs, target_actor(batch.next_obs))
             return batch.reward + gamma * (1 - batch.terminated) * next_q
         """, {"test_shape_and_no_gradient"}),
+    ("ddpg_critic_target", "no_grad around the target action only: Q' carries a gradient", """
+        def ddpg_critic_target(batch, target_actor, target_critic, gamma):
+            with torch.no_grad():
+                next_action = target_actor(batch.next_obs)
+            return batch.reward + gamma * (1 - batch.terminated) * target_critic(batch.next_obs, next_action)
+        """, {"test_shape_and_no_gradient"}),
     ("ddpg_critic_target", "bootstraps from the stored action", """
         def ddpg_critic_target(batch, target_actor, target_critic, gamma):
             with torch.no_grad():

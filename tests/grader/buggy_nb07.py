@@ -62,6 +62,15 @@ BUGS = [
      _td3_target(mask="(1 - torch.maximum(batch.terminated, batch.truncated))"),
      {"test_terminated_vs_truncated", "test_hand_computed"}),
     ("td3_target", "missing no_grad", _td3_target(no_grad=False), {"test_shape_and_no_gradient"}),
+    ("td3_target", "no_grad around the target action only: the critics' values carry a gradient", """
+        def td3_target(batch, target_actor, target_critic, gamma, eps, noise_std, noise_clip, action_low,
+                       action_high):
+            with torch.no_grad():
+                noise = torch.clamp(noise_std * eps, -noise_clip, noise_clip)
+                next_action = torch.clamp(target_actor(batch.next_obs) + noise, action_low, action_high)
+            q1, q2 = target_critic(batch.next_obs, next_action)
+            return batch.reward + gamma * (1 - batch.terminated) * torch.min(q1, q2)
+        """, {"test_shape_and_no_gradient"}),
     ("td3_target", "bootstraps from the stored action",
      _td3_target(action="torch.clamp(batch.action + noise, action_low, action_high)"),
      {"test_target_networks_at_next_state", "test_matches_reference_on_halfcheetah"}),

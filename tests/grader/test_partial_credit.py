@@ -91,3 +91,17 @@ def test_the_report_says_why_a_check_did_not_count():
     (data,) = json.loads(format_json([report]))
     assert {c["status"] for c in data["exercises"][0]["checks"]} == {"passed", "failed", "not_counted"}
     assert data["points"] <= 6
+
+
+def test_check_in_the_notebook_says_a_property_waits_for_the_equation():
+    import numpy as np
+
+    from grader.notebook import check
+
+    def ou_noise_step(x, kappa, x_bar, sigma, dt, rng):  # mean reversion without dt: a wrong equation
+        return x + kappa * (x_bar - x) + sigma * np.sqrt(dt) * rng.standard_normal(x.shape)
+
+    report = check("ou_noise_step", {"ou_noise_step": ou_noise_step, "np": np})
+    text = repr(report)
+    assert "FAIL  mean reversion without noise" in text
+    assert "ok    x is left unchanged  (counts once your values are right: see the failures)" in text
