@@ -13,12 +13,6 @@ ALL = "ALL"  # in place of the checks that must fail: every check must, the exer
 # half of their exercise. Every other bug is a wrong equation and keeps at most half (test_buggy_answers.py).
 DETAILS = {
     "OU noise from the global np.random",
-    "OU step modifies x in place",
-    "one noise draw shared by all dimensions",
-    "returns a new network instead of updating target",
-    "soft update without torch.no_grad",
-    "moves the online network too",
-    "backward inside the loss",
 }
 
 BUGS = [

@@ -105,3 +105,21 @@ def test_check_in_the_notebook_says_a_property_waits_for_the_equation():
     text = repr(report)
     assert "FAIL  mean reversion without noise" in text
     assert "ok    x is left unchanged  (counts once your values are right: see the failures)" in text
+
+
+def test_cohort_stats_count_a_check_not_counted_as_passed():
+    from grader.stats import cohort_stats, format_stats
+
+    suite = load_suite("nb01_mdp")
+    reports = []
+    for i, failing in enumerate([{"test_terminal_states"}, set()]):
+        exercises = []
+        for name in suite.exercises:
+            results = _graded(suite, name, failing if name == "bellman_optimality_backup" else set())
+            partial_credit(suite, name, results)
+            exercises.append(ExerciseReport(name, "graded", "", results))
+        reports.append(SubmissionReport(f"01_mdp-s{i}.ipynb", "01_mdp", "", exercises).to_dict())
+    (nb,) = cohort_stats(reports).notebooks
+    contraction = nb.checks["bellman_optimality_backup", "test_contraction"]
+    assert contraction.passed == contraction.judged == 2 and contraction.wrong == 0
+    assert "passed by 100% of 2 (1 not counted)" in format_stats(cohort_stats(reports))
