@@ -55,6 +55,15 @@ BUGS = [
     ("probability_ratio", "log-probabilities divided", _ratio("new_log_probs / old_log_probs"),
      {"test_hand_computed", "test_cartpole_rollout"}),
     # -------------------------------------------------- clipped_surrogate_loss
+    ("probability_ratio", "new log-probabilities detached: rho carries no gradient into the policy",
+     _ratio("torch.exp(new_log_probs.detach() - old_log_probs.detach())"), {"test_gradient_from_the_new_log_probs_only"}),
+    ("probability_ratio", "ratio under torch.no_grad()", """
+        def probability_ratio(new_log_probs, old_log_probs):
+            with torch.no_grad():
+                return torch.exp(new_log_probs - old_log_probs)
+        """, {"test_gradient_from_the_new_log_probs_only"}),
+    ("probability_ratio", "old log-probabilities not detached: a gradient flows into them",
+     _ratio("torch.exp(new_log_probs - old_log_probs)"), {"test_gradient_from_the_new_log_probs_only"}),
     ("clipped_surrogate_loss", "max instead of min (optimistic bound)",
      _surrogate(combine="-torch.max(unclipped, clipped).mean()"),
      {"test_hand_computed", "test_gradient_zero_only_where_clip_binds", "test_matches_reference_on_cartpole"}),

@@ -1,7 +1,8 @@
 """Checks for ``probability_ratio(new_log_probs, old_log_probs) -> rho``, every tensor (B,).
 
-The ratio comes back across the trust boundary as values only (a vector carries no gradient there), so these
-checks test its values; its gradient is tested where it matters, through the surrogate's checks.
+The ratio comes back across the trust boundary as values and a requires_grad flag (a vector carries no
+gradient there), so these checks test its values, and whether it carries a gradient from the new
+log-probabilities and none from the old ones; the gradient itself is tested through the surrogate's checks.
 """
 
 import math
@@ -15,7 +16,7 @@ HAND_NEW = [math.log(0.5), math.log(0.1), math.log(0.9)]
 HAND_OLD = [math.log(0.25), math.log(0.2), math.log(0.9)]
 
 
-@check(exercise="probability_ratio", points=3, visibility="public",
+@check(exercise="probability_ratio", points=3, visibility="public", timeout=4,  # 4 + 1 below: the suite's minute
        message="rho = pi_theta(a|s) / pi_theta_old(a|s) = exp(new_log_probs - old_log_probs): the NEW policy on "
                "top. Here the new policy gives the three actions probabilities (0.5, 0.1, 0.9), the old one "
                "gave (0.25, 0.2, 0.9), so rho = (2, 0.5, 1). Getting (0.5, 2, 1) means the ratio is upside "
@@ -28,6 +29,22 @@ def test_hand_computed(submission):
     if torch.allclose(rho, new - old, atol=1e-5):
         raise Hint("your rho is new_log_probs - old_log_probs: that is log rho; take its exp")
     assert torch.allclose(rho, torch.tensor([2.0, 0.5, 1.0]), atol=1e-5), f"rho = {rho.tolist()}, expected (2, 0.5, 1)"
+
+
+@check(exercise="probability_ratio", points=1, visibility="public", timeout=1,
+       message="The gradient flows into the new log-probabilities and nowhere else: rho must require grad when "
+               "new_log_probs does (PPO's loss reaches the policy through rho: no torch.no_grad(), no detach() "
+               "of the new ones), and must not when only old_log_probs does (they are fixed numbers, stored "
+               "with the rollout: detach them).")
+def test_gradient_from_the_new_log_probs_only(submission):
+    new, old = torch.tensor(HAND_NEW), torch.tensor(HAND_OLD)
+    rho = submission.probability_ratio(new.clone().requires_grad_(True), old.clone())
+    if not (isinstance(rho, torch.Tensor) and rho.requires_grad):
+        raise Hint("rho carries no gradient from new_log_probs: the policy could not learn from PPO's loss")
+    rho = submission.probability_ratio(new.clone(), old.clone().requires_grad_(True))
+    if isinstance(rho, torch.Tensor) and rho.requires_grad:
+        raise Hint("rho carries a gradient into old_log_probs: detach them, they are fixed numbers")
+    as_vector(rho, new, "rho")
 
 
 @check(exercise="probability_ratio", points=2, visibility="public",
