@@ -17,8 +17,8 @@ import contextlib
 import io
 import sys
 
-from grader.registry import Suite, load_suite, suite_keys
 from grader.checks import check_title
+from grader.registry import Suite, load_suite, suite_keys
 
 
 def _suite_of(exercise: str) -> Suite:

@@ -187,7 +187,7 @@ def grade_exercise(suite: Suite, sub: Submission, ex: Exercise) -> ExerciseRepor
         running = next((r for r in results if r.status == "not_run"), None)
         if running is not None:
             running.status = "timeout"
-    passed = sum(r.status in ("passed", "not_counted") for r in results)
+    passed = sum(r.status == "passed" for r in results)  # as the judge saw them, before partial credit
     summary = f"{passed}/{len(results)} checks passed"
     why = partial_credit(suite, name, results)
     if why:

@@ -43,9 +43,7 @@ ALL = "ALL"  # in place of the checks that must fail: every check must, the exer
 # Wrong in a detail, right in the equation: caught by property checks only, so they may keep more than
 # half of their exercise. Every other bug is a wrong equation and keeps at most half (test_buggy_answers.py).
 DETAILS = {
-    "backward() on mean Q: right numbers, but the critic's .grad filled",
     "draws from the global generator, not the one given",
-    "backward() on the surrogate: the critic's .grad filled",
 }
 
 BUGS = [

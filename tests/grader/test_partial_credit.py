@@ -10,7 +10,7 @@ import pytest
 
 from grader.registry import load_suite, suite_keys
 from grader.report import format_json, format_text
-from grader.runner import CheckResult, ExerciseReport, SubmissionReport, partial_credit
+from grader.runner import CHECK_STATUSES, CheckResult, ExerciseReport, SubmissionReport, partial_credit
 
 SUITES = [load_suite(k, extended=True) for k in suite_keys()]
 EXERCISES = [(s, ex) for s in SUITES for ex in s.exercises]
@@ -123,3 +123,12 @@ def test_cohort_stats_count_a_check_not_counted_as_passed():
     contraction = nb.checks["bellman_optimality_backup", "test_contraction"]
     assert contraction.passed == contraction.judged == 2 and contraction.wrong == 0
     assert "passed by 100% of 2 (1 not counted)" in format_stats(cohort_stats(reports))
+
+
+def test_every_consumer_knows_every_status():
+    from grader import report, stats
+    from grader.protocol import STATUSES
+
+    assert set(report._MARK) == set(CHECK_STATUSES)
+    assert set(stats.JUDGED) | {"not_implemented", "not_run"} == set(CHECK_STATUSES)
+    assert set(CHECK_STATUSES) - set(STATUSES) == {"not_counted"}  # the grader's own, never a judge's record
