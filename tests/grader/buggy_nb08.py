@@ -56,13 +56,6 @@ ALL = "ALL"
 
 SAMPLE_MATCH = {"test_matches_torch_on_pendulum", "test_matches_torch_on_halfcheetah"}
 
-# Wrong in a detail, right in the equation: caught by property checks only, so they may keep more than
-# half of their exercise. Every other bug is a wrong equation and keeps at most half (test_buggy_answers.py).
-DETAILS = {
-    "naive log(1 - tanh(u)^2): -inf where tanh saturates",
-    "log(1 - tanh^2 + 1e-6): finite but wrong where tanh saturates",
-}
-
 BUGS = [
     # -------------------------------------------------- squashed_gaussian_sample
     ("squashed_gaussian_sample", "no tanh correction (the Gaussian's log-density of u)",
