@@ -49,7 +49,7 @@ BUGS = [
     ("probability_ratio", "upside down: old over new", _ratio("torch.exp(old_log_probs - new_log_probs)"),
      {"test_hand_computed", "test_cartpole_rollout", "test_pendulum_rollout"}),
     ("probability_ratio", "probabilities divided (underflow for unlikely actions)",
-     _ratio("torch.exp(new_log_probs) / torch.exp(old_log_probs)"), {"test_unlikely_actions"}),
+     _ratio("torch.exp(new_log_probs) / torch.exp(old_log_probs.detach())"), {"test_unlikely_actions"}),
     ("probability_ratio", "the log-ratio, no exp", _ratio("new_log_probs - old_log_probs"),
      {"test_hand_computed", "test_unchanged_policy_gives_one"}),
     ("probability_ratio", "log-probabilities divided", _ratio("new_log_probs / old_log_probs"),
