@@ -183,7 +183,9 @@ def _cmd_list(args) -> int:
         for ex in suite.exercises:
             checks = suite.checks_for(ex)
             public = sum(c.spec.visibility == "public" for c in checks)
-            print(f"  {ex}: {suite.points_for(ex):g} points, {len(checks)} checks ({public} public)")
+            equation = [c for c in checks if c.name in suite.equation_checks_for(ex)]
+            print(f"  {ex}: {suite.points_for(ex):g} points, {len(checks)} checks ({public} public; "
+                  f"{len(equation)} of the equation, {sum(c.spec.points for c in equation):g} points)")
     return 0
 
 

@@ -12,6 +12,8 @@ the reason, one test per check, so that Gradescope shows what was expected.
 ``max_score``, ``output`` and ``visibility`` -- ``visible`` for public checks,
 ``after_published`` for hidden ones, whose output is what the report shows for a hidden check
 (its message, a ``Hint``, the student's own exception), never its source or expected values.
+A check that partial credit did not count, or scaled down (:func:`grader.runner.partial_credit`),
+scores what the report gives it, with the report's reason as its output.
 It is written last, atomically, by this (root) process: a submission cannot write it, and
 whatever one might have put there is replaced.
 """
