@@ -218,7 +218,7 @@ def partial_credit(suite: Suite, exercise: str, results: list[CheckResult]) -> s
     for r in results:
         if r.name not in equation and r.status == "passed":
             r.status, r.points, held = "not_counted", 0.0, held + 1
-            r.feedback = f"counts once your values are right (the checks of the equation that failed: {failed})"
+            r.feedback = f"counts once your values are right (the checks of the equation that did not pass: {failed})"
     half = Fraction(sum(r.possible for r in results)) / 2
     counted = [r for r in results if r.status == "passed"]
     kept = sum(Fraction(r.points) for r in counted)
@@ -227,7 +227,7 @@ def partial_credit(suite: Suite, exercise: str, results: list[CheckResult]) -> s
             r.points = cents / 100
             r.feedback = (f"scaled to {r.points:g} of {r.possible:g}: while a check of the equation fails, the "
                           f"exercise keeps at most half of its points ({float(half):g} of {float(2 * half):g})")
-    why = f"the equation is wrong ({failed}): at most half of the points"
+    why = f"not every check of the equation passed ({failed}): at most half of the points"
     return why + (f", and {held} property check{'s' if held > 1 else ''} not counted" if held else "")
 
 

@@ -8,6 +8,7 @@ import json
 
 import pytest
 
+from grader.checks import check_title
 from grader.registry import load_suite, suite_keys
 from grader.report import format_json, format_text
 from grader.runner import CHECK_STATUSES, CheckResult, ExerciseReport, SubmissionReport, partial_credit
@@ -40,11 +41,12 @@ def test_failing_any_equation_check_keeps_at_most_half(suite, exercise):
         results = _graded(suite, exercise, {wrong})
         why = partial_credit(suite, exercise, results)
         assert sum(r.points for r in results) <= total / 2 + 1e-9, (exercise, wrong)
-        assert "the equation is wrong" in why
+        assert "not every check of the equation passed" in why
         for r in results:
             if r.name not in equation and r.status != "not_run":
                 assert r.status == "not_counted" and r.points == 0, (exercise, r.name)
-                assert r.feedback.startswith("counts once your values are right") and wrong[5:] in r.feedback.replace(" ", "_")
+                assert r.feedback.startswith("counts once your values are right")
+                assert check_title(wrong) in r.feedback  # it names the check of the equation that failed
             if r.status == "passed" and r.points < r.possible:
                 assert "at most half" in r.feedback
 
@@ -85,9 +87,9 @@ def test_the_report_says_why_a_check_did_not_count():
     report = SubmissionReport("01_mdp-alice.ipynb", "01_mdp", "", [ex])
     text = format_text(report)
     assert "[NOT COUNTED] contraction (hidden, 0/1)" in text
-    assert "counts once your values are right (the checks of the equation that failed: terminal states)" in text
-    assert "the equation is wrong (terminal states): at most half of the points, and 2 property checks not counted" \
-        in text
+    assert "counts once your values are right (the checks of the equation that did not pass: terminal states)" in text
+    assert "not every check of the equation passed (terminal states): at most half of the points, and 2 property " \
+        "checks not counted" in text
     (data,) = json.loads(format_json([report]))
     assert {c["status"] for c in data["exercises"][0]["checks"]} == {"passed", "failed", "not_counted"}
     assert data["points"] <= 6
