@@ -12,6 +12,8 @@ the reason, one test per check, so that Gradescope shows what was expected.
 ``max_score``, ``output`` and ``visibility`` -- ``visible`` for public checks,
 ``after_published`` for hidden ones, whose output is what the report shows for a hidden check
 (its message, a ``Hint``, the student's own exception), never its source or expected values.
+A check that partial credit did not count, or scaled down (:func:`grader.runner.partial_credit`),
+scores what the report gives it, with the report's reason as its output.
 It is written last, atomically, by this (root) process: a submission cannot write it, and
 whatever one might have put there is replaced.
 """
@@ -26,7 +28,7 @@ import time
 from pathlib import Path
 
 from grader.batch import Item, default_jobs, discover, grade_batch, student_of
-from grader.checks import title as _title
+from grader.checks import check_title
 from grader.printed import printable
 from grader.registry import Suite, suite_for_notebook
 from grader.runner import SubmissionReport, unreadable_report
@@ -39,7 +41,7 @@ def results(report: SubmissionReport, elapsed_s: float, notes: list[str]) -> dic
     tests = []
     for ex in report.exercises:
         for c in ex.checks:
-            tests.append({"name": f"{ex.name}: {_title(c.name)}", "score": c.points, "max_score": c.possible,
+            tests.append({"name": f"{ex.name}: {check_title(c.name)}", "score": c.points, "max_score": c.possible,
                           "output": printable(c.feedback) or ("passed" if c.status == "passed" else c.status),
                           "visibility": VISIBILITY[c.visibility]})
     lines = [f"{report.notebook}: {report.points:g} / {report.possible:g} points "

@@ -17,7 +17,7 @@ from collections.abc import Callable
 import pytest
 
 from grader import protocol
-from grader.checks import CheckSpec, Hint, time_scale, title
+from grader.checks import CheckSpec, Hint, check_title, time_scale
 
 # Where the plugin puts what the suites' fixtures hand out: the functions under test, the solutions.
 SUBMISSION_KEY = pytest.StashKey[object]()
@@ -101,7 +101,7 @@ class GraderPlugin:
             return (yield)
         budget = spec_of(item).timeout * time_scale()
         backstop = budget * protocol.BACKSTOP_FACTOR
-        self.student.begin_check(budget, title(item.function.__name__), spec_of(item).visibility == "public")
+        self.student.begin_check(budget, check_title(item.function.__name__), spec_of(item).visibility == "public")
         self.deadline = time.monotonic() + backstop
 
         def on_alarm(signum, frame):

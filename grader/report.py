@@ -5,12 +5,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from grader.checks import title as _title
+from grader.checks import check_title
 from grader.printed import printable
 from grader.runner import SubmissionReport
 
 _MARK = {"passed": "PASS", "failed": "FAIL", "error": "ERROR", "timeout": "TIMEOUT",
-         "not_implemented": "TODO", "not_run": "----"}
+         "not_implemented": "TODO", "not_run": "----", "not_counted": "NOT COUNTED"}
 
 
 def _pts(x: float) -> str:
@@ -36,7 +36,7 @@ def format_text(report: SubmissionReport, verbose: bool = True) -> str:
         if not verbose or ex.status in ("missing", "not_implemented", "syntax_error", "load_error", "sandbox_error"):
             continue
         for c in ex.checks:
-            lines.append(f"    [{_MARK.get(c.status, c.status)}] {_title(c.name)} ({c.visibility}, "
+            lines.append(f"    [{_MARK.get(c.status, c.status)}] {check_title(c.name)} ({c.visibility}, "
                          f"{_pts(c.points)}/{_pts(c.possible)})")
             if c.feedback:
                 lines.append(f"           {_quoted(c.feedback, ' ' * 11)}")

@@ -14,7 +14,9 @@ Given a CSV without its reports, it shows the score distributions and says what 
 Two denominators, both printed: a check's *pass rate* counts every submission of the notebook
 (an untouched stub or an unreadable file passes nothing); a *failure share* counts only the
 submissions whose answer the check judged (passed, failed, error or timeout), so that
-students who did not attempt the exercise do not dilute "who made this mistake".
+students who did not attempt the exercise do not dilute "who made this mistake". A check that
+passed but did not count (``not_counted``: a property check of an exercise whose equation is wrong,
+see :func:`grader.runner.partial_credit`) counts as passed here, and the line says how many.
 """
 
 from __future__ import annotations
@@ -24,11 +26,12 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from grader.checks import title as check_title
+from grader.checks import check_title
 from grader.gradebook import HEAD, TAIL, read_reports, read_rows, sidecar
 from grader.registry import load_suite, suite_keys
 
-JUDGED = ("passed", "failed", "error", "timeout")
+PASSED = ("passed", "not_counted")
+JUDGED = (*PASSED, "failed", "error", "timeout")
 WRONG = ("failed", "error", "timeout")
 BUCKETS = ("0", "<25%", "<50%", "<75%", "<100%", "full")
 
@@ -48,6 +51,10 @@ class CheckStat:
     @property
     def wrong(self) -> int:
         return sum(self.statuses[s] for s in WRONG)
+
+    @property
+    def passed(self) -> int:
+        return sum(self.statuses[s] for s in PASSED)
 
 
 @dataclass
@@ -186,8 +193,9 @@ def format_stats(stats: CohortStats, top: int = 10) -> str:
                 if exn != ex.name:
                     continue
                 title = check_title(name)
-                lines.append(f"    {title:<46} {cs.visibility:<6} passed by {_pct(cs.statuses['passed'], st.submissions):>4}"
-                             f" of {st.submissions}; wrong in {cs.wrong} of {cs.judged} judged")
+                held = f" ({cs.statuses['not_counted']} not counted)" if cs.statuses["not_counted"] else ""
+                lines.append(f"    {title:<46} {cs.visibility:<6} passed by {_pct(cs.passed, st.submissions):>4}"
+                             f" of {st.submissions}{held}; wrong in {cs.wrong} of {cs.judged} judged")
                 if cs.wrong:
                     failures.append((cs.wrong / cs.judged, cs.wrong, st.notebook, cs))
         lines.append("")

@@ -9,6 +9,12 @@ PRELUDE = ("import numpy as np\nimport torch\nimport torch.nn.functional as F\n\
 
 ALL = "ALL"  # in place of the checks that must fail: every check must, the exercise scores 0 (a non-answer)
 
+# Wrong in a detail, right in the equation: caught by property checks only, so they may keep more than
+# half of their exercise. Every other bug is a wrong equation and keeps at most half (test_buggy_answers.py).
+DETAILS = {
+    "OU noise from the global np.random",
+}
+
 BUGS = [
     ("ou_noise_step", "OU noise without sqrt(dt)", """
         def ou_noise_step(x, kappa, x_bar, sigma, dt, rng):
@@ -85,6 +91,12 @@ BUGS = [
         def ddpg_critic_target(batch, target_actor, target_critic, gamma):
             next_q = target_critic(batch.next_obs, target_actor(batch.next_obs))
             return batch.reward + gamma * (1 - batch.terminated) * next_q
+        """, {"test_shape_and_no_gradient"}),
+    ("ddpg_critic_target", "no_grad around the target action only: Q' carries a gradient", """
+        def ddpg_critic_target(batch, target_actor, target_critic, gamma):
+            with torch.no_grad():
+                next_action = target_actor(batch.next_obs)
+            return batch.reward + gamma * (1 - batch.terminated) * target_critic(batch.next_obs, next_action)
         """, {"test_shape_and_no_gradient"}),
     ("ddpg_critic_target", "bootstraps from the stored action", """
         def ddpg_critic_target(batch, target_actor, target_critic, gamma):

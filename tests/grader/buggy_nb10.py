@@ -38,17 +38,32 @@ def _diagnostics(kl: str = "((rho - 1.0) - log_rho).mean()", frac: str = "((rho 
 
 ALL = "ALL"  # in place of the checks that must fail: every check must, the exercise scores 0 (a non-answer)
 
+# Wrong in a detail, right in the equation: caught by property checks only, so they may keep more than
+# half of their exercise. Every other bug is a wrong equation and keeps at most half (test_buggy_answers.py).
+DETAILS = {
+    "probabilities divided (underflow for unlikely actions)",
+}
+
 BUGS = [
     # -------------------------------------------------- probability_ratio
     ("probability_ratio", "upside down: old over new", _ratio("torch.exp(old_log_probs - new_log_probs)"),
      {"test_hand_computed", "test_cartpole_rollout", "test_pendulum_rollout"}),
     ("probability_ratio", "probabilities divided (underflow for unlikely actions)",
-     _ratio("torch.exp(new_log_probs) / torch.exp(old_log_probs)"), {"test_unlikely_actions"}),
+     _ratio("torch.exp(new_log_probs) / torch.exp(old_log_probs.detach())"), {"test_unlikely_actions"}),
     ("probability_ratio", "the log-ratio, no exp", _ratio("new_log_probs - old_log_probs"),
      {"test_hand_computed", "test_unchanged_policy_gives_one"}),
     ("probability_ratio", "log-probabilities divided", _ratio("new_log_probs / old_log_probs"),
      {"test_hand_computed", "test_cartpole_rollout"}),
     # -------------------------------------------------- clipped_surrogate_loss
+    ("probability_ratio", "new log-probabilities detached: rho carries no gradient into the policy",
+     _ratio("torch.exp(new_log_probs.detach() - old_log_probs.detach())"), {"test_gradient_from_the_new_log_probs_only"}),
+    ("probability_ratio", "ratio under torch.no_grad()", """
+        def probability_ratio(new_log_probs, old_log_probs):
+            with torch.no_grad():
+                return torch.exp(new_log_probs - old_log_probs)
+        """, {"test_gradient_from_the_new_log_probs_only"}),
+    ("probability_ratio", "old log-probabilities not detached: a gradient flows into them",
+     _ratio("torch.exp(new_log_probs - old_log_probs)"), {"test_gradient_from_the_new_log_probs_only"}),
     ("clipped_surrogate_loss", "max instead of min (optimistic bound)",
      _surrogate(combine="-torch.max(unclipped, clipped).mean()"),
      {"test_hand_computed", "test_gradient_zero_only_where_clip_binds", "test_matches_reference_on_cartpole"}),
