@@ -3,6 +3,10 @@
 ``from grader import check`` in a notebook; ``grader check`` on the command line.
 """
 
+from pathlib import Path
+
+REPO_ROOT = Path(__file__).resolve().parent.parent  # the course's checkout: course/, solutions/, notebooks/
+
 
 def check(exercise: str, namespace: dict | None = None):
     """Run the public checks of one exercise in the notebook (see grader/notebook.py)."""
@@ -11,4 +15,4 @@ def check(exercise: str, namespace: dict | None = None):
     return _check(exercise, namespace)
 
 
-__all__ = ["check"]
+__all__ = ["REPO_ROOT", "check"]

@@ -4,8 +4,8 @@
   followed by ``raise NotImplementedError("exercise N: ...")``, a message that
   names the exercise and what to do (N is its place in the suite's
   ``EXERCISES``, the notebook's numbering); the student notebook's exercise
-  cell must be exactly that (``grader stubs --check`` and the test suite fail
-  on drift, ``grader stubs --write`` repairs it).
+  cell must be exactly that (``grader stubs`` and the test suite fail on
+  drift, ``grader stubs --write`` repairs it).
 * The solved notebook is the student notebook with every exercise cell
   replaced by the reference function's full source.
 
@@ -22,9 +22,9 @@ from pathlib import Path
 
 import nbformat
 
+from grader import REPO_ROOT
 from grader.registry import Suite, suite_for_notebook
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOKS_DIR = REPO_ROOT / "notebooks"
 
 

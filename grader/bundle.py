@@ -19,9 +19,9 @@ import ast
 import shutil
 from pathlib import Path
 
+from grader import REPO_ROOT
 from grader.registry import SUITES_DIR, check_decorator, load_suite
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
 SHIPPED = ("course", "grader", "notebooks", "pyproject.toml", "dev")
 STUDENT_README = REPO_ROOT / "docs" / "student_README.md"
 

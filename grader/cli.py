@@ -40,7 +40,7 @@ def _cmd_check(args) -> int:
     from grader.batch import default_jobs, grade_batch, plan, status_of, summary_counts
     from grader.gradebook import Gradebook, key, read_reports
     from grader.progress import Progress
-    from grader.report import format_text
+    from grader.report import format_json, format_text
 
     if args.time_scale:
         os.environ[TIME_SCALE_ENV_VAR] = str(args.time_scale)
@@ -99,7 +99,7 @@ def _cmd_check(args) -> int:
     if book is not None and args.resume:  # the submissions graded before, from the gradebook's reports
         every = read_reports(book.reports_path)
     if args.json:
-        print(json.dumps(every, indent=2))
+        print(format_json(every))
     if len(todo) > 1 or book is not None:
         print(f"{len(todo)} submissions: {summary_counts(statuses)}"
               + (f"; gradebook: {args.gradebook}" if book else ""), file=sys.stderr)

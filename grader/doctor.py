@@ -35,7 +35,8 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
+from grader import REPO_ROOT
+
 FINGERPRINTS = Path(__file__).resolve().parent / "fingerprints.json"
 PACKAGES = ("torch", "numpy", "gymnasium", "mujoco")
 ENVS = ("CartPole-v1", "Pendulum-v1", "HalfCheetah-v5")

@@ -31,9 +31,9 @@ import tomllib
 import zipfile
 from pathlib import Path
 
+from grader import REPO_ROOT
 from grader.registry import SUITES_DIR, Suite
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
 TORCH_CPU_INDEX = "https://download.pytorch.org/whl/cpu"
 ROOT_ENV_VAR = "AUTOGRADER_ROOT"  # default /autograder; a test points it at a temporary folder
 PYTHON_ENV_VAR = "AUTOGRADER_PYTHON"  # default: the virtual environment setup.sh makes

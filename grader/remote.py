@@ -21,17 +21,15 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 
-from grader import wire
+from grader import REPO_ROOT, wire
 from grader.printed import Printed, drain
 from grader.wire import torch_if_loaded
 from grader.protocol import DETAIL_CHARS, CheckTimeout, StudentError
 from grader.reaper import cpu_of_the_rest, cpu_seconds, kill_tree, uid_for_judge
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
 HIDDEN = ("solutions", "grader/suites", "tests", "build", ".git")  # not readable by submitted code
 F_SETPIPE_SZ = 1031
 STARTUP_CPU_S = 60.0  # importing torch and the cell

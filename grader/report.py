@@ -45,21 +45,6 @@ def format_text(report: SubmissionReport, verbose: bool = True) -> str:
     return "\n".join(lines) + "\n"
 
 
-def format_json(reports: list[SubmissionReport]) -> str:
-    return json.dumps([r.to_dict() for r in reports], indent=2)
-
-
-def write_gradebook(reports: list[SubmissionReport], path: Path) -> None:
-    """One row per submission (see :mod:`grader.gradebook`, which a batch writes as it goes)."""
-    from grader.batch import Item, status_of, student_of
-    from grader.gradebook import Gradebook
-    from grader.registry import suite_for_notebook
-
-    exercises: list[str] = []
-    for r in reports:
-        exercises += [e.name for e in r.exercises if e.name not in exercises]
-    with Gradebook(path, exercises) as book:
-        for r in reports:
-            suite = suite_for_notebook(r.notebook) if r.notebook else None
-            item = Item(Path(r.path), suite, student_of(Path(r.path), suite))
-            book.append(r, item.student, *status_of(r, item))
+def format_json(reports: list) -> str:
+    """``grader check --json``: the reports (:class:`SubmissionReport` or their dicts), as a JSON list."""
+    return json.dumps([r.to_dict() if isinstance(r, SubmissionReport) else r for r in reports], indent=2)

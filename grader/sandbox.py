@@ -20,11 +20,11 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from grader import REPO_ROOT
 from grader import protocol
 from grader.judgeserver import ServedJudge, served_judge
 from grader.reaper import kill_uid, uid_for_judge
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
 @dataclass

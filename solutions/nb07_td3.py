@@ -5,7 +5,7 @@ import torch.nn.functional as F
 
 from course.replay import Batch
 # TD3 keeps DDPG's actor loss and soft update: the grader's TD3 learning checks train with these
-# (``reference.ddpg_actor_loss``), as the worker refuses ``import solutions`` once the student's code is in.
+# (``reference.ddpg_actor_loss``), as the student process refuses ``import solutions`` once the student's code is in.
 from solutions.nb06_ddpg import ddpg_actor_loss, soft_update  # noqa: F401
 
 

@@ -7,7 +7,7 @@ import torch.nn.functional as F
 
 from course.replay import Batch
 # SAC keeps DDPG's soft update for its target critics: the grader's SAC learning check trains with it
-# (``reference.soft_update``), as the worker refuses ``import solutions`` once the student's code is in.
+# (``reference.soft_update``), as the student process refuses ``import solutions`` once the student's code is in.
 from solutions.nb06_ddpg import soft_update  # noqa: F401
 
 
