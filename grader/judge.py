@@ -66,7 +66,7 @@ def main() -> None:
         if event["event"] != "loaded":
             return
         plugin = GraderPlugin(job.exercise, None, emit, reference=reference, only=set(job.checks),
-                              student=student)
+                              student=student, scale=job.time_scale)
         suite = importlib.import_module(f"grader.suites.{Path(job.suite_path).name}")
         fn = getattr(reference, job.exercise, None)
         parameters = tuple(inspect.signature(fn).parameters) if callable(fn) else ()

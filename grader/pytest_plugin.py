@@ -51,7 +51,7 @@ class GraderPlugin:
 
     def __init__(self, exercise: str, functions, sink: Callable[[dict], None], *,
                  public_only: bool = False, reference=None, only: set[str] | None = None,
-                 student=None, student_file: str = ""):
+                 student=None, student_file: str = "", scale: float | None = None):
         self.exercise = exercise
         self.functions = NamespaceFunctions(functions) if isinstance(functions, dict) else functions
         self.sink = sink
@@ -60,6 +60,7 @@ class GraderPlugin:
         self.only = only  # the check names the grader asked for (None: every check of the exercise)
         self.student = student
         self.student_file = student_file
+        self.scale = scale  # factor on every budget: the job's (judge), else GRADER_TIME_SCALE
         self.all_passed = True  # so far, in this run
         self.deadline = float("inf")  # wall-clock backstop of the running check (monotonic)
 
@@ -99,7 +100,7 @@ class GraderPlugin:
             self.functions.forbidden_changes()  # what earlier checks did is not this check's
         if self.student is None:  # the student's own kernel: interruptible as usual
             return (yield)
-        budget = spec_of(item).timeout * time_scale()
+        budget = spec_of(item).timeout * (time_scale() if self.scale is None else self.scale)
         backstop = budget * protocol.BACKSTOP_FACTOR
         self.student.begin_check(budget, check_title(item.function.__name__), spec_of(item).visibility == "public")
         self.deadline = time.monotonic() + backstop

@@ -185,7 +185,7 @@ def grade_exercise(suite: Suite, sub: Submission, ex: Exercise) -> ExerciseRepor
     if not stopped and any(r["status"] == "timeout" for r in outcome.records):
         stopped = "not run, because an earlier check of this exercise timed out"
     results = [_verdict(c, by_check.get(c.name, []), stopped) for c in checks]
-    if "backstop" in outcome.stopped:  # the check that was running then timed out; it did not fail
+    if outcome.backstop:  # the check that was running then timed out; it did not fail
         running = next((r for r in results if r.status == "not_run"), None)
         if running is not None:
             running.status = "timeout"
@@ -234,6 +234,10 @@ def partial_credit(suite: Suite, exercise: str, results: list[CheckResult]) -> s
     return why + (f", and {held} property check{'s' if held > 1 else ''} not counted" if held else "")
 
 
+# The order in which a check's failing records are reported: the student's own error first, not run last.
+_SEVERITY = ("error", "failed", "timeout", "not_implemented", "not_run")
+
+
 def _verdict(check, records: list[dict], stopped: str) -> CheckResult:
     spec = check.spec
     if not records:
@@ -243,7 +247,7 @@ def _verdict(check, records: list[dict], stopped: str) -> CheckResult:
     bad = [r for r in records if r["status"] != "passed"]
     if not bad:
         return CheckResult(check.name, spec.points, spec.points, spec.visibility, "passed")
-    worst = bad[0]
+    worst = min(bad, key=lambda r: _SEVERITY.index(r["status"]))  # what the check reports: its worst record
     if worst["status"] == "not_implemented":
         return CheckResult(check.name, 0.0, spec.points, spec.visibility, "not_implemented",
                            "not implemented (raises NotImplementedError)")

@@ -34,6 +34,7 @@ class JudgeOutcome:
     sandbox_error: bool = False  # the student process could not be locked in: the grader's problem
     records: list[dict] = field(default_factory=list)  # validated check records
     stopped: str = ""  # "" if the judge finished; otherwise why it did not
+    backstop: bool = False  # the grader's wall-clock backstop ended it (the check then running timed out)
     printed: dict | None = None  # what the student's code printed during the checks (grader.printed)
 
 
@@ -50,11 +51,11 @@ def run_judge(suite_path: Path, exercise: str, source: str, imports: list[str], 
             proc = subprocess.Popen([sys.executable, "-m", "grader.judge"], stdin=subprocess.PIPE,
                                     stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, cwd=tmp, env=env,
                                     start_new_session=True)
-        stopped = ""
+        stopped, backstop = "", False
         try:
             out, _ = proc.communicate(job.to_json().encode(), timeout=deadline)
         except subprocess.TimeoutExpired:
-            stopped = f"stopped after {deadline:.0f} s of wall time (the grader's backstop)"
+            stopped, backstop = f"stopped after {deadline:.0f} s of wall time (the grader's backstop)", True
             _kill_group(proc)
             out, _ = proc.communicate()
         finally:
@@ -64,7 +65,7 @@ def run_judge(suite_path: Path, exercise: str, source: str, imports: list[str], 
         if not stopped and proc.returncode != 0:
             stopped = _describe_exit(proc.returncode)
         event, records = protocol.parse_records(out or b"", check_names)
-    outcome = JudgeOutcome(records=records, stopped=stopped, printed=protocol.parse_output(out or b""))
+    outcome = JudgeOutcome(records=records, stopped=stopped, backstop=backstop, printed=protocol.parse_output(out or b""))
     if event is not None:
         outcome.loaded = event["event"] == "loaded"
         outcome.sandbox_error = event["event"] == "sandbox_error"
@@ -73,7 +74,7 @@ def run_judge(suite_path: Path, exercise: str, source: str, imports: list[str], 
 
 
 def _judge_env(tmp: str) -> dict[str, str]:
-    keep = ("PATH", "LANG", "LC_ALL", "VIRTUAL_ENV", "COURSE_FAST", "MUJOCO_GL", "GRADER_TIME_SCALE",
+    keep = ("PATH", "LANG", "LC_ALL", "VIRTUAL_ENV", "COURSE_FAST", "MUJOCO_GL",
             "OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE")  # the last two: machine-specific BLAS fixes
     env = {k: v for k, v in os.environ.items() if k in keep}
     env.update(PYTHONPATH=str(REPO_ROOT), HOME=tmp, TMPDIR=tmp, PYTHONDONTWRITEBYTECODE="1",

@@ -82,10 +82,10 @@ def test_a_new_environment_gets_a_new_server(tmp_path, monkeypatch):
     path = _write(tmp_path, "01_mdp.py", MIXED)
     grade(path, jobs=1)
     server = judgeserver._server
-    monkeypatch.setenv("GRADER_TIME_SCALE", "2")  # read by the judges: they must not inherit a stale one
+    monkeypatch.setenv("MUJOCO_GL", "osmesa" if server.env.get("MUJOCO_GL") == "egl" else "egl")  # judges keep it
     grade(path, jobs=1)
     assert judgeserver._server is not server
-    assert judgeserver._server.env["GRADER_TIME_SCALE"] == "2"
+    assert judgeserver._server.env["MUJOCO_GL"] == os.environ["MUJOCO_GL"]
     assert server.proc.poll() is not None, "the old server should have exited"
 
 
