@@ -11,8 +11,10 @@ the batch goes (:mod:`grader.gradebook`).
 Jobs are queued submission by submission, and at most ``2 x jobs`` of them wait at a time: the
 cores stay busy, and only a few submissions are ever in flight, which bounds what a kill loses.
 
-Who handed it in: the file name without the notebook's name (``01_mdp-alice.ipynb`` -> alice);
-failing that, the folder it is in (``alice/01_mdp.ipynb`` -> alice). Two files of one student
+Who handed it in: in a folder of the batch, one folder per student, that folder
+(``subs/Alice Smith_123/bob-01_mdp.ipynb`` -> Alice Smith_123: a file name is the student's to
+choose, the folder is the instructor's export); otherwise the file name without the notebook's
+name (``01_mdp-alice.ipynb`` -> alice), failing that the folder it is in. Two files of one student
 for one notebook are both graded and both flagged ``duplicate``; the instructor picks one.
 """
 
@@ -108,12 +110,28 @@ def student_of(path: Path, suite: Suite | None) -> str:
     return path.resolve().parent.name
 
 
+def student_folder(path: Path, roots: Iterable[Path]) -> str | None:
+    """The folder that names the student of ``path``: the first one below a folder the batch was
+    given (``subs/Alice Smith_123/bob-01_mdp.ipynb`` -> ``Alice Smith_123``), or None for a file
+    directly in it, or named on its own."""
+    for root in roots:
+        try:
+            rel = path.relative_to(root)
+        except ValueError:
+            continue
+        if len(rel.parts) >= 2:
+            return rel.parts[0]
+    return None
+
+
 def plan(args: Iterable[str], notebook: str | None = None, extended: bool | None = None) -> Plan:
+    args = list(args)
     files, messages = discover(args)
+    roots = [Path(a) for a in args if Path(a).is_dir()]
     items = []
     for f in files:
         suite = identify_suite(f, notebook if notebook else _peek_notebook(f), extended)
-        items.append(Item(f, suite, student_of(f, suite)))
+        items.append(Item(f, suite, student_folder(f, roots) or student_of(f, suite)))
     groups: dict[tuple[str, str], list[int]] = defaultdict(list)
     for i, it in enumerate(items):
         if it.suite is not None:

@@ -110,6 +110,17 @@ def test_students_and_duplicates(tmp_path):
     assert items["essay.py"].suite is None
 
 
+def test_a_student_folder_wins_over_the_name_in_the_file(tmp_path):
+    """A file name is the student's to choose; the folder per student is the instructor's export."""
+    for rel in ("Alice Smith_123/bob-01_mdp.ipynb", "Alice Smith_123/notes/01_mdp.py", "01_mdp-carol.ipynb"):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text("{}")
+    students = {it.path.name: it.student for it in plan([str(tmp_path)]).items}
+    assert students == {"bob-01_mdp.ipynb": "Alice Smith_123", "01_mdp.py": "Alice Smith_123",
+                        "01_mdp-carol.ipynb": "carol"}
+    assert plan([str(tmp_path / "Alice Smith_123" / "bob-01_mdp.ipynb")]).items[0].student == "bob"  # named alone
+
+
 def test_every_submission_gets_a_row_with_a_clear_message(tmp_path, capsys):
     (tmp_path / "subs").mkdir()
     (tmp_path / "empty").mkdir()
