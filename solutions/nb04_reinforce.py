@@ -21,6 +21,8 @@ def reward_to_go(rewards: torch.Tensor, terminated: torch.Tensor, truncated: tor
     Args:
         rewards, terminated, truncated, next_values: (B,) float32 tensors; terminated[t] and
             truncated[t] are 1.0 at the last step of an episode that ended that way, else 0.0.
+            Both can be 1.0 at the same step (Gymnasium reports both when a pole falls on the
+            time limit's last step): then terminated wins, G_t = r_t.
         gamma: the discount factor.
 
     Returns:

@@ -67,9 +67,10 @@ def test_no_gradient_into_the_baseline(submission):
 
 
 @check(exercise="normalized_advantages", points=1, visibility="public",
-       message="When every advantage in the batch is the same (a batch of one step, or a critic that is exactly "
-               "right), std(A) = 0: add eps to the denominator, so that the weights are 0, not nan. (This check "
-               "also asks for the right weights on an ordinary batch.)")
+       message="When every advantage in the batch is the same (a critic that is exactly right, say), std(A) = 0: "
+               "add eps to the denominator, so that the weights are 0, not nan. (A batch of one step is another "
+               "case: torch's default std divides by B - 1 and gives nan there, eps or not. This check also asks "
+               "for the right weights on an ordinary batch.)")
 def test_equal_advantages_stay_finite(submission):
     G, b = torch.full((5,), 4.0), torch.full((5,), 1.0)
     w = submission.normalized_advantages(G, b, 1e-8)
