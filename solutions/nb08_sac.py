@@ -52,9 +52,13 @@ def soft_target(batch: Batch, next_action: torch.Tensor, next_log_prob: torch.Te
     bootstrap. No gradient flows through y (alpha included: it has its own loss).
 
     Args:
+        batch: B replayed transitions (course.replay.Batch); this uses batch.reward (B,),
+            batch.next_obs (B, obs_dim) and batch.terminated (B,), 1.0 where next_obs is terminal,
+            all float32.
         next_action: (B, act_dim); next_log_prob: (B,).
         critic_target: (obs, action) -> (q1 (B,), q2 (B,)), the two target critics.
         alpha: 0-dim tensor, the temperature (it may require grad).
+        gamma: the discount factor.
 
     Returns:
         y: (B,) float32 tensor that does not require grad.
@@ -76,6 +80,8 @@ def sac_actor_loss(batch: Batch, action: torch.Tensor, log_prob: torch.Tensor, c
     here (detach it).
 
     Args:
+        batch: B replayed transitions (course.replay.Batch); only batch.obs (B, obs_dim) float32 is
+            used: the states at which ``action`` was sampled.
         action: (B, act_dim); log_prob: (B,).
         critic: (obs, action) -> (q1 (B,), q2 (B,)), the online critics.
         alpha: 0-dim tensor (it may require grad).
@@ -94,10 +100,14 @@ def temperature_loss(log_alpha: torch.Tensor, log_prob: torch.Tensor, target_ent
 
     so that gradient descent raises alpha when the policy's entropy -E[log pi] is below the target and
     lowers it when above. log pi is a constant here (detach it: this loss must not move the policy).
+    This is Stable-Baselines3's form. CleanRL's form, with alpha = exp(log_alpha) in place of
+    log_alpha, that is -mean_i exp(log_alpha) * (log pi(a_i | s_i) + target_entropy), is accepted
+    too: its gradient on log_alpha has the same sign and is alpha times this one.
 
     Args:
         log_alpha: 0-dim tensor that requires grad.
         log_prob: (B,), log pi(a_i | s_i) of fresh samples (it may carry gradient into the actor).
+        target_entropy: the target entropy in nats, -dim(A) by default.
 
     Returns:
         loss: a scalar tensor whose gradient reaches log_alpha only.
