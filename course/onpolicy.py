@@ -73,7 +73,7 @@ class A2CConfig:
     value_coef: float = 0.5  # c_V, weight of the critic's loss (SB3's vf_coef)
     entropy_coef: float = 0.01  # c_H (seed 002: "in practice c_H = 0.01")
     max_grad_norm: float | None = 0.5  # clip the gradient's global norm (SB3's default)
-    normalize_advantages: bool = False  # standardise the advantages of each rollout (notebook 09, Exercise 3)
+    normalize_advantages: bool = False  # standardise the advantages of each rollout (notebook 04, Exercise 3)
     hidden: tuple[int, ...] = (64, 64)
     log_std_init: float = 0.0  # Gaussian policies: initial log std, in units of the half-width
     stagger: int = 0  # > 1: each worker first plays Uniform{0..stagger-1} random steps (rollout.stagger)
