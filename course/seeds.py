@@ -137,7 +137,7 @@ def run_seeds(train: Callable[[int], T], seeds: Iterable[int], *, jobs: int | No
     results: dict[int, object] = {}
     threads = torch.get_num_threads()
     try:
-        with mp.get_context("fork").Pool(jobs, initializer=_init_worker, maxtasksperchild=None) as pool:
+        with mp.get_context("fork").Pool(jobs, initializer=_init_worker) as pool:
             done = pool.imap_unordered(_run_one, range(len(seeds)))
             bar = progress(done, desc=desc, total=len(seeds)) if show_progress else done
             for blob in bar:

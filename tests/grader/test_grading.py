@@ -11,6 +11,7 @@ import nbformat
 import pytest
 
 from grader import build
+from grader.checks import check_title
 from grader.registry import load_suite, suite_keys
 from grader.runner import grade
 
@@ -66,7 +67,7 @@ def test_solution_scores_full_marks_even_with_a_debug_print(nb_path, exercise, g
     failing = [(c.name, c.status, c.feedback) for c in ex.checks if c.status != "passed"]
     assert not failing and ex.points == ex.possible > 0
     assert "your code printed during the checks" in ex.output and "were cut (not formatted, not shown)" in ex.output
-    hidden = {c.name.removeprefix("test_").replace("_", " ") for c in ex.checks if c.visibility == "hidden"}
+    hidden = {check_title(c.name) for c in ex.checks if c.visibility == "hidden"}
     shown = {ln.split("'")[1] for ln in ex.output.splitlines() if ln.startswith("  during '")}
     assert shown and not shown & hidden
 
