@@ -27,15 +27,16 @@ torch.set_num_threads(1)
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 # ---- the tree's import paths and loop configs (None: the trainer has no loop config of its own)
-from course.dqn import DQNConfig, train_dqn  # noqa: E402
-from course.loop import LoopConfig  # noqa: E402
-from course.offpolicy import DDPGConfig, TD3Config, train_ddpg, train_td3  # noqa: E402
-from course.onpolicy import A2CConfig, train_a2c  # noqa: E402
+from course.a2c import A2C_LOOP, A2CConfig, train_a2c  # noqa: E402
+from course.ddpg import DDPGConfig, train_ddpg  # noqa: E402
+from course.dqn import DQN_LOOP, DQNConfig, train_dqn  # noqa: E402
 from course.overestimation import run_bias_experiment  # noqa: E402
-from course.ppo import PPOConfig, train_ppo  # noqa: E402
-from course.reinforce import ReinforceConfig, train_reinforce  # noqa: E402
+from course.ppo import PPO_LOOP, PPOConfig, train_ppo  # noqa: E402
+from course.reinforce import REINFORCE_LOOP, ReinforceConfig, train_reinforce  # noqa: E402
+from course.replay import OffPolicyConfig  # noqa: E402
 from course.sac import SACConfig, train_sac  # noqa: E402
-DQN_LOOP, OFF_POLICY_LOOP, A2C_LOOP, PPO_LOOP, REINFORCE_LOOP = None, LoopConfig(), None, None, None
+from course.td3 import TD3Config, train_td3  # noqa: E402
+OFF_POLICY_LOOP = OffPolicyConfig()
 # ----
 
 from solutions import nb03_dqn as s3, nb04_reinforce as s4, nb06_ddpg as s6, nb07_td3 as s7  # noqa: E402

@@ -84,15 +84,18 @@ def main() -> None:
 
 
 def learning_runs() -> None:
-    from course.dqn import DQNConfig, train_dqn
-    from course.offpolicy import train_ddpg, train_td3
+    from dataclasses import replace
+
+    from course.ddpg import train_ddpg
+    from course.dqn import DQN_LOOP, train_dqn
+    from course.td3 import train_td3
     from grader.suites.nb06_ddpg.batches import PENDULUM, pendulum_loop
     from solutions import nb06_ddpg
 
     runs = {
         "dqn_target": (nb03_dqn, lambda t: train_dqn(
-            "CartPole-v1", t, nb03_dqn.dqn_loss, nb03_dqn.linear_epsilon, DQNConfig(total_steps=10_000, stop_at=475.0),
-            seed=1, show_progress=False)),
+            "CartPole-v1", target=t, loss=nb03_dqn.dqn_loss, epsilon=nb03_dqn.linear_epsilon,
+            loop=replace(DQN_LOOP, total_steps=10_000, stop_at=475.0), seed=1, show_progress=False)),
         "ddpg_critic_target": (nb06_ddpg, lambda t: train_ddpg(
             PENDULUM, ou_step=nb06_ddpg.ou_noise_step, soft_update=nb06_ddpg.soft_update, critic_target=t,
             actor_loss=nb06_ddpg.ddpg_actor_loss, loop=pendulum_loop(5_000), seed=0, show_progress=False)),

@@ -39,17 +39,17 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from course.loop import LoopConfig  # noqa: E402
-from course.offpolicy import TD3Config, train_td3  # noqa: E402
+from course.replay import OffPolicyConfig  # noqa: E402
 from course.sac import SACConfig, train_sac  # noqa: E402
+from course.td3 import TD3Config, train_td3  # noqa: E402
 from solutions import nb06_ddpg, nb07_td3, nb08_sac  # noqa: E402
 
 WARMUP = 10_000  # uniformly random actions, no updates
 
 
 def run(algo: str, steps: int, seed: int):
-    loop = LoopConfig(total_steps=steps, batch_size=256, learning_starts=WARMUP, eval_every=5_000,
-                      eval_episodes=5, buffer_size=max(steps, 1))
+    loop = OffPolicyConfig(total_steps=steps, batch_size=256, learning_starts=WARMUP, eval_every=5_000,
+                           eval_episodes=5, buffer_size=max(steps, 1))
     if algo == "td3":
         return train_td3("HalfCheetah-v5", target=nb07_td3.td3_target, critic_loss=nb07_td3.twin_critic_loss,
                          delay_rule=nb07_td3.update_actor_now, actor_loss=nb06_ddpg.ddpg_actor_loss,
@@ -69,12 +69,12 @@ def ppo(steps: int, seed: int, sb3: bool) -> tuple[float, float | None]:
     from dataclasses import replace
 
     from course.loop import eval_seed, evaluate
-    from course.ppo import MUJOCO, train_ppo
+    from course.ppo import MUJOCO, MUJOCO_LOOP, train_ppo
     from solutions import nb10_ppo
 
-    config = replace(MUJOCO, total_steps=steps, eval_every=50_000, eval_episodes=3)  # notebook 10's full-mode cell
+    loop = replace(MUJOCO_LOOP, total_steps=steps, eval_every=50_000, eval_episodes=3)  # notebook 10's full-mode cell
     r = train_ppo("HalfCheetah-v5", ratio=nb10_ppo.probability_ratio, surrogate=nb10_ppo.clipped_surrogate_loss,
-                  diagnostics=nb10_ppo.ppo_diagnostics, config=config, seed=seed, show_progress=False)
+                  diagnostics=nb10_ppo.ppo_diagnostics, config=MUJOCO, loop=loop, seed=seed, show_progress=False)
     final = evaluate(r.agent.policy, "HalfCheetah-v5", FINAL_EPISODES, seed=eval_seed(seed) + 1)
     print(f"course PPO seed {seed}: evaluation returns {[round(float(x)) for x in r.eval_returns]} at steps "
           f"{r.eval_steps.tolist()}; final ({FINAL_EPISODES} episodes) {final:.1f}; {steps / r.train_seconds:.0f} "
@@ -84,7 +84,7 @@ def ppo(steps: int, seed: int, sb3: bool) -> tuple[float, float | None]:
     import numpy as np
     from stable_baselines3 import PPO
 
-    model = PPO("MlpPolicy", "HalfCheetah-v5", n_steps=MUJOCO.n_steps, batch_size=MUJOCO.batch_size,
+    model = PPO("MlpPolicy", "HalfCheetah-v5", n_steps=MUJOCO_LOOP.n_steps, batch_size=MUJOCO.batch_size,
                 n_epochs=MUJOCO.n_epochs, gamma=MUJOCO.gamma, gae_lambda=MUJOCO.gae_lambda, learning_rate=MUJOCO.lr,
                 seed=seed, device="cpu", verbose=0)
     start = time.perf_counter()

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -20,10 +21,10 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from course.dqn import DQNConfig, train_dqn  # noqa: E402
-from course.loop import LoopConfig  # noqa: E402
-from course.offpolicy import TD3Config, train_td3  # noqa: E402
-from course.onpolicy import A2CConfig, train_a2c  # noqa: E402
+from course.a2c import A2C_LOOP, train_a2c  # noqa: E402
+from course.dqn import DQN_LOOP, train_dqn  # noqa: E402
+from course.replay import OffPolicyConfig  # noqa: E402
+from course.td3 import TD3Config, train_td3  # noqa: E402
 from course.seeds import default_jobs, run_seeds  # noqa: E402
 from solutions import nb03_dqn, nb06_ddpg, nb07_td3, nb09_a2c_gae  # noqa: E402
 
@@ -31,13 +32,14 @@ from solutions import nb03_dqn, nb06_ddpg, nb07_td3, nb09_a2c_gae  # noqa: E402
 def experiments(steps: int) -> dict:
     return {
         "a2c": lambda seed: train_a2c("CartPole-v1", advantages=nb09_a2c_gae.gae_advantages, loss=nb09_a2c_gae.a2c_loss,
-                                      config=A2CConfig(total_steps=steps), seed=seed, show_progress=False),
-        "dqn": lambda seed: train_dqn("CartPole-v1", nb03_dqn.dqn_target, nb03_dqn.dqn_loss, nb03_dqn.linear_epsilon,
-                                      DQNConfig(total_steps=steps // 4), seed=seed, show_progress=False),
+                                      loop=replace(A2C_LOOP, total_steps=steps), seed=seed, show_progress=False),
+        "dqn": lambda seed: train_dqn("CartPole-v1", target=nb03_dqn.dqn_target, loss=nb03_dqn.dqn_loss,
+                                      epsilon=nb03_dqn.linear_epsilon, loop=replace(DQN_LOOP, total_steps=steps // 4),
+                                      seed=seed, show_progress=False),
         "td3": lambda seed: train_td3(
             "Pendulum-v1", target=nb07_td3.td3_target, critic_loss=nb07_td3.twin_critic_loss,
             delay_rule=nb07_td3.update_actor_now, actor_loss=nb06_ddpg.ddpg_actor_loss, soft_update=nb06_ddpg.soft_update,
-            config=TD3Config(), loop=LoopConfig(total_steps=steps // 8), seed=seed, show_progress=False),
+            config=TD3Config(), loop=OffPolicyConfig(total_steps=steps // 8), seed=seed, show_progress=False),
     }
 
 

@@ -19,13 +19,14 @@ evaluation after training, 100 episodes from the same start states for both.
 The start states change with the seed (some seeds' are harder for every policy), so
 the last line pairs the two sides seed by seed: final (100), course minus SB3.
 The course's TD3 trains for SB3's budget (20k steps) here, not for its own
-default (``LoopConfig.total_steps``), so that final returns compare like with like;
+default (``OffPolicyConfig.total_steps``), so that final returns compare like with like;
 the course's DQN keeps its own 20k (SB3's zoo budget is 50k), its target being
 the time to 475 only.
 
 ``--config key=value ...`` overrides the course's DQNConfig / TD3Config fields
-(``--config hidden=64,64 gamma=0.98``), for trying settings side by side; for TD3 and SAC a key
-naming a LoopConfig field (``batch_size=256 learning_starts=100``) goes to the replay loop.
+(``--config hidden=64,64 gamma=0.98``), for trying settings side by side; a key
+naming a field of the loop's config (``OffPolicyConfig``: ``batch_size=256 learning_starts=100``;
+``OnPolicyConfig``: ``n_envs=8``) goes to the loop.
 To time the threshold alone, shorten both budgets: ``--config total_steps=7000 --sb3-steps 7000``
 (neither SAC nor TD3 schedules anything on the budget, so the run up to the threshold is unchanged;
 the final returns are then not the target's).
@@ -66,37 +67,37 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository: 
 from sb3_runs import (FINAL_EPISODES, FINAL_SEED_OFFSET, ZOO_TD3_PENDULUM, RunResult,  # noqa: E402
                       sb3_a2c_cartpole, sb3_dqn_cartpole, sb3_ppo_cartpole, sb3_td3_pendulum)
 
-from course.dqn import DQNConfig, train_dqn  # noqa: E402
+from course.a2c import A2C_LOOP, A2CConfig, train_a2c  # noqa: E402
+from course.dqn import DQN_LOOP, DQNConfig, train_dqn  # noqa: E402
 from course.envs import spaces  # noqa: E402
-from course.loop import LoopConfig, evaluate, run_off_policy  # noqa: E402
 from course.loop import RunResult as CourseRun  # noqa: E402
-from course.offpolicy import TD3Config, train_td3  # noqa: E402
-from course.onpolicy import A2CConfig, train_a2c  # noqa: E402
-from course.ppo import PPOConfig, train_ppo  # noqa: E402
+from course.loop import evaluate  # noqa: E402
+from course.ppo import PPO_LOOP, PPOConfig, train_ppo  # noqa: E402
+from course.replay import OffPolicyConfig, run_off_policy  # noqa: E402
 from course.sac import SACAgent, SACConfig  # noqa: E402
+from course.td3 import TD3Config, train_td3  # noqa: E402
 from solutions import nb03_dqn, nb06_ddpg, nb07_td3, nb08_sac, nb09_a2c_gae, nb10_ppo  # noqa: E402
 
 EVAL = dict(eval_every=1_000, eval_episodes=10)
 
 
 def course_dqn(seed: int, overrides: dict, threshold: float = 475.0) -> RunResult:
-    config = replace(DQNConfig(), **EVAL, **overrides)
-    r = train_dqn("CartPole-v1", nb03_dqn.dqn_target, nb03_dqn.dqn_loss, nb03_dqn.linear_epsilon, config,
-                  seed=seed, show_progress=False)
+    loop, overrides = _loop_and_rest(overrides, DQN_LOOP)
+    r = train_dqn("CartPole-v1", target=nb03_dqn.dqn_target, loss=nb03_dqn.dqn_loss, epsilon=nb03_dqn.linear_epsilon,
+                  config=replace(DQNConfig(), **overrides), loop=loop, seed=seed, show_progress=False)
     return _as_result("CartPole-v1", seed, r, threshold)
 
 
-def _loop_and_rest(overrides: dict, total_steps: int) -> tuple[LoopConfig, dict]:
-    """The replay loop's configuration for an off-policy run (SB3's budget, the shared evaluation
-    protocol, and any override naming a LoopConfig field), and the overrides left for the agent's config."""
-    loop_fields = {f.name for f in fields(LoopConfig)}
-    loop = replace(LoopConfig(), **{"total_steps": total_steps, **EVAL,
-                                    **{k: v for k, v in overrides.items() if k in loop_fields}})
+def _loop_and_rest(overrides: dict, loop, **defaults):
+    """The loop's configuration for a run (``loop`` with ``defaults``, such as SB3's budget, the shared
+    evaluation protocol, and any override naming a field of it), and the overrides left for the agent's config."""
+    loop_fields = {f.name for f in fields(loop)}
+    loop = replace(loop, **{**defaults, **EVAL, **{k: v for k, v in overrides.items() if k in loop_fields}})
     return loop, {k: v for k, v in overrides.items() if k not in loop_fields}
 
 
 def course_td3(seed: int, overrides: dict, threshold: float = -200.0) -> RunResult:
-    loop, overrides = _loop_and_rest(overrides, ZOO_TD3_PENDULUM["n_timesteps"])
+    loop, overrides = _loop_and_rest(overrides, OffPolicyConfig(), total_steps=ZOO_TD3_PENDULUM["n_timesteps"])
     r = train_td3("Pendulum-v1", target=nb07_td3.td3_target, critic_loss=nb07_td3.twin_critic_loss,
                   delay_rule=nb07_td3.update_actor_now, actor_loss=nb06_ddpg.ddpg_actor_loss,
                   soft_update=nb06_ddpg.soft_update, config=replace(TD3Config(), **overrides), loop=loop,
@@ -105,16 +106,16 @@ def course_td3(seed: int, overrides: dict, threshold: float = -200.0) -> RunResu
 
 
 def course_a2c(seed: int, overrides: dict, threshold: float = 475.0) -> RunResult:
-    config = replace(A2CConfig(), **EVAL, **overrides)
+    loop, overrides = _loop_and_rest(overrides, A2C_LOOP)
     r = train_a2c("CartPole-v1", advantages=nb09_a2c_gae.gae_advantages, loss=nb09_a2c_gae.a2c_loss,
-                  config=config, seed=seed, show_progress=False)
+                  config=replace(A2CConfig(), **overrides), loop=loop, seed=seed, show_progress=False)
     return _as_result("CartPole-v1", seed, r, threshold)
 
 
 def course_ppo(seed: int, overrides: dict, threshold: float = 475.0) -> RunResult:
-    config = replace(PPOConfig(), **EVAL, **overrides)
+    loop, overrides = _loop_and_rest(overrides, PPO_LOOP)
     r = train_ppo("CartPole-v1", ratio=nb10_ppo.probability_ratio, surrogate=nb10_ppo.clipped_surrogate_loss,
-                  config=config, seed=seed, show_progress=False)
+                  config=replace(PPOConfig(), **overrides), loop=loop, seed=seed, show_progress=False)
     return _as_result("CartPole-v1", seed, r, threshold)
 
 
@@ -143,7 +144,7 @@ def course_sac(seed: int, overrides: dict, threshold: float = -200.0, sb3_units:
     as notebook 08 teaches) differ from: the critics see actions in [-1, 1], and the target entropy -dim(A)
     is meant for [-1, 1] actions, i.e. -dim(A) + sum_j log half_width_j for the environment's actions."""
     env_id = "Pendulum-v1"
-    loop, overrides = _loop_and_rest(overrides, ZOO_SAC_PENDULUM["n_timesteps"])
+    loop, overrides = _loop_and_rest(overrides, OffPolicyConfig(), total_steps=ZOO_SAC_PENDULUM["n_timesteps"])
     observation_space, action_space = spaces(env_id)
     config = replace(SACConfig(), **overrides)
     center = torch.as_tensor((action_space.high + action_space.low) / 2, dtype=torch.float32)
@@ -210,8 +211,8 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--threads", type=int, default=1, help="torch.set_num_threads for both")
     parser.add_argument("--config", nargs="*", default=[], metavar="KEY=VALUE",
-                        help="override fields of the course's DQNConfig / TD3Config / SACConfig "
-                             "(or, for td3 and sac, LoopConfig)")
+                        help="override fields of the course's agent config (DQNConfig, TD3Config, ...) "
+                             "or of its loop's (OffPolicyConfig, OnPolicyConfig)")
     parser.add_argument("--only", choices=["course", "sb3"], help="run one side only")
     parser.add_argument("--sb3-units", action="store_true",
                         help="sac: the course's SAC with SB3's unit conventions (critic and target entropy "

@@ -1,4 +1,4 @@
-"""Deep Q-learning: DQN and Double DQN as an agent of the replay loop (:mod:`course.loop`).
+"""Deep Q-learning: DQN and Double DQN as an agent of the replay loop (:func:`course.replay.run_off_policy`).
 
 The course owns the plumbing (environment, replay buffer, networks, optimiser,
 target-network copies, evaluation); the student supplies the holes:
@@ -13,12 +13,14 @@ Every ``train_every`` environment steps the loop samples a mini-batch; the agent
 computes ``y`` and the loss and takes one gradient step on the online network,
 and after every ``target_update_every`` gradient steps it copies the online
 weights into the target network (a hard update; Mnih et al. 2015 count this
-period C in parameter updates too). Evaluation runs the greedy policy.
+period C in parameter updates too). Evaluation runs the greedy policy. The loop's
+budget and schedule are an :class:`~course.replay.OffPolicyConfig`, :data:`DQN_LOOP` by default.
 """
 
 from __future__ import annotations
 
 import copy
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -26,56 +28,46 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from course.envs import spaces
-from course.loop import LoopConfig, RunResult, run_off_policy
+from course.loop import RunResult, train
 from course.networks import QNetwork, as_tensor
-from course.replay import Batch
+from course.replay import Batch, OffPolicyConfig, run_off_policy
 
 
 @dataclass(frozen=True)
 class DQNConfig:
     """Hyper-parameters of the course DQN, tuned to solve CartPole-v1 quickly on a CPU."""
 
-    total_steps: int = 20_000  # environment steps
-    buffer_size: int = 1_000  # replay capacity: recent experience only (see notebook 03's experiment)
-    batch_size: int = 64
     lr: float = 1e-3  # Adam
     gamma: float = 0.99
     hidden: tuple[int, ...] = (128, 128)
-    learning_starts: int = 1_000  # random actions and no updates before this step
-    train_every: int = 1  # env steps between training rounds
-    gradient_steps: int = 1  # gradient steps per training round
     target_update_every: int = 100  # gradient steps between hard copies into the target network
     eps_start: float = 1.0
     eps_end: float = 0.05
     eps_decay_steps: int = 10_000
     double: bool = False  # call target(online, target_net, batch, gamma) instead
     max_grad_norm: float | None = None  # clip the gradient's norm (costs ~0.3 ms per step)
-    eval_every: int = 500  # env steps between evaluations
-    eval_episodes: int = 5
-    stop_at: float | None = None  # stop once a mean evaluation return reaches this value
 
-    def loop(self) -> LoopConfig:
-        """The replay loop's share of these settings."""
-        return LoopConfig(total_steps=self.total_steps, buffer_size=self.buffer_size, batch_size=self.batch_size,
-                          learning_starts=self.learning_starts, train_every=self.train_every,
-                          gradient_steps=self.gradient_steps, eval_every=self.eval_every,
-                          eval_episodes=self.eval_episodes, stop_at=self.stop_at)
+
+# DQN's replay loop: a small buffer of recent experience only (see notebook 03's experiment)
+DQN_LOOP = OffPolicyConfig(total_steps=20_000, buffer_size=1_000, batch_size=64, learning_starts=1_000,
+                           eval_every=500)
 
 
 class DQNAgent:
-    """DQN (or Double DQN) built from the student's three functions; a :class:`course.loop.Agent`."""
+    """DQN (or Double DQN) built from the student's three functions; a :class:`course.replay.OffPolicyAgent`.
+    ``rng`` draws the exploration (by default one seeded with ``seed``)."""
 
     def __init__(self, observation_space: gym.spaces.Box, action_space: gym.spaces.Discrete, *,
                  target: Callable, loss: Callable, epsilon: Callable, config: DQNConfig = DQNConfig(),
-                 seed: int = 0):
+                 seed: int = 0, rng: np.random.Generator | None = None):
         torch.manual_seed(seed)
         self.config, self.n_actions = config, int(action_space.n)
         self.target_fn, self.loss_fn, self.epsilon_fn = target, loss, epsilon
         self.q_net = QNetwork(observation_space.shape[0], self.n_actions, config.hidden)
         self.target_net = copy.deepcopy(self.q_net).requires_grad_(False)
-        self.optimizer = torch.optim.Adam(self.q_net.parameters(), lr=config.lr, fused=True)  # fused: 3x cheaper on a CPU
-        self.rng = np.random.default_rng(seed)  # exploration; the loop's warm-up draws from it too
+        # fused: 3x cheaper on a CPU
+        self.optimizer = torch.optim.Adam(self.q_net.parameters(), lr=config.lr, fused=True)
+        self.rng = np.random.default_rng(seed) if rng is None else rng  # exploration
         self.n_updates = 0
 
     def act(self, obs: np.ndarray, step: int) -> int:
@@ -108,11 +100,13 @@ class DQNAgent:
         pass
 
 
-def train_dqn(env_id: str, target: Callable, loss: Callable, epsilon: Callable,
-              config: DQNConfig = DQNConfig(), *, seed: int = 0, show_progress: bool = True,
-              desc: str | None = None) -> RunResult:
+def train_dqn(env_id: str, *, target: Callable, loss: Callable, epsilon: Callable, config: DQNConfig = DQNConfig(),
+              loop: OffPolicyConfig = DQN_LOOP, seed: int = 0, **run_kwargs) -> RunResult:
     """Train a Q-network on ``env_id`` with the student's ``target``, ``loss`` and ``epsilon``;
-    the trained network is ``result.agent.q_net``, the losses ``result.logs["loss"]``."""
-    agent = DQNAgent(*spaces(env_id), target=target, loss=loss, epsilon=epsilon, config=config, seed=seed)
-    return run_off_policy(env_id, agent, config.loop(), seed=seed, rng=agent.rng, show_progress=show_progress,
-                          desc=desc or ("Double DQN" if config.double else "DQN"))
+    the trained network is ``result.agent.q_net``, the losses ``result.logs["loss"]``. ``run_kwargs``
+    go to :func:`course.replay.run_off_policy` (``callback``, ``show_progress``, ``desc``, ``env_kwargs``)."""
+    rng = np.random.default_rng(seed)  # one stream: the loop's warm-up actions, then the agent's exploration
+    make_agent = functools.partial(DQNAgent, target=target, loss=loss, epsilon=epsilon, config=config, seed=seed,
+                                   rng=rng)
+    return train(run_off_policy, env_id, make_agent, loop, seed=seed, rng=rng,
+                 name="Double DQN" if config.double else "DQN", **run_kwargs)

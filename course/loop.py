@@ -1,18 +1,27 @@
 """The loop layer: what every training loop of the course shares.
 
 Each algorithm is an *agent*; a loop steps environments, asks the agent for
-actions and lets it learn. Two loops plug into this module: the replay loop
-below (:func:`run_off_policy`: DQN, DDPG, TD3, SAC) and the rollout loop of
-:mod:`course.onpolicy` (A2C, PPO). Both report a :class:`RunResult` and share:
+actions and lets it learn. Two loops stand on this module: the replay loop
+(:func:`course.replay.run_off_policy`: DQN, DDPG, TD3, SAC) and the rollout loop
+(:func:`course.rollout.run_on_policy`: REINFORCE, A2C, PPO). Both report a
+:class:`RunResult` and share:
 
 ===============================  ==========================================================
-:class:`Agent`                    what an off-policy agent implements (act, policy, update)
 :func:`evaluate`                  mean return of a policy; the one evaluation loop
 :func:`eval_seed`                 the one evaluation-seed rule: ``seed + EVAL_SEED_OFFSET``
 :class:`EpisodeLog`               returns and end steps of the training episodes, N envs wide
+:class:`EvalSchedule`             when to evaluate, how long, and when to stop
 :class:`Monitor`                  the training clock, evaluation pauses, the stop rule, logs
 :class:`RunResult`                one result type: curves, clocks, logs, the trained agent
+:func:`train`                     a trainer's common part: the agent for the task's spaces, then its loop
 ===============================  ==========================================================
+
+Every trainer (``train_dqn``, ``train_ddpg``, ...) takes the same arguments: the
+environment id, the student's functions as keywords, ``config`` (the agent's
+hyper-parameters), ``loop`` (the loop's budget and schedule:
+:class:`course.replay.OffPolicyConfig` or :class:`course.rollout.OnPolicyConfig`),
+``seed``, and what the loop takes besides (``callback``, ``show_progress``,
+``desc``, ``env_kwargs``).
 
 Time: ``train_seconds`` is wall time of training with evaluations (and
 experiment callbacks) kept off the clock, and ``update_seconds`` the part of it
@@ -27,16 +36,16 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
 
-from course.envs import get_sim_state, make_env
+from course.envs import make_env, spaces
 from course.progress import progress
 
 if TYPE_CHECKING:  # the tabular notebooks evaluate without importing torch
-    from course.replay import Batch, ReplayBuffer
+    from course.replay import ReplayBuffer
 
 EVAL_SEED_OFFSET = 10_000  # evaluation environments are seeded with seed + this
 
@@ -47,27 +56,6 @@ Policy = Callable[[np.ndarray], Action]  # observation (obs_dim,) -> action, no 
 def eval_seed(seed: int) -> int:
     """The seed of a run's evaluation environment: apart from its training environment's."""
     return seed + EVAL_SEED_OFFSET
-
-
-class Agent(Protocol):
-    """What an agent of the replay loop implements (DQN, DDPG, TD3 and SAC do so directly).
-
-    The loop owns the environment, the replay buffer, the warm-up of random
-    actions and the schedule; the agent owns its networks and optimisers.
-    """
-
-    def act(self, obs: np.ndarray, step: int) -> Action:
-        """The behaviour policy's action at environment step ``step`` (1-based), exploration
-        included (epsilon-greedy, noise, sampling), inside the action space."""
-
-    def policy(self, obs: np.ndarray) -> Action:
-        """The action of the policy being learned, without exploration: what evaluation runs."""
-
-    def update(self, batch: Batch) -> dict[str, float]:
-        """One gradient step from a mini-batch; returns the numbers to log (losses, ...)."""
-
-    def episode_start(self) -> None:
-        """Called when a training episode starts (OU noise restarts here)."""
 
 
 # --------------------------------------------------------------------------- evaluation
@@ -248,77 +236,10 @@ class RunResult:
         return float(self.eval_clock[hits[0]]) if hits.size else None
 
 
-# --------------------------------------------------------------------------- the replay loop
-
-@dataclass(frozen=True)
-class LoopConfig:
-    """The replay loop's budget and schedule (shared by DQN, DDPG, TD3 and SAC)."""
-
-    total_steps: int = 15_000  # environment steps
-    buffer_size: int = 200_000
-    batch_size: int = 128
-    learning_starts: int = 1_000  # uniformly random actions, no updates, before this step
-    train_every: int = 1  # env steps between training rounds
-    gradient_steps: int = 1  # agent updates per training round
-    eval_every: int = 1_000
-    eval_episodes: int = 5
-    stop_at: float | None = None  # stop once a mean evaluation return reaches this value
-    record_sim_state: bool = False  # keep each observation's simulator state in the buffer
-    callback_every: int | None = None  # call callback(step, agent, buffer) every this many steps
-
-
-def random_action(space: gym.Space, rng: np.random.Generator) -> Action:
-    """A uniformly random action (the warm-up's), drawn from the loop's ``rng``."""
-    if isinstance(space, gym.spaces.Discrete):
-        return int(rng.integers(space.n))
-    return rng.uniform(space.low, space.high).astype(np.float32)
-
-
-def run_off_policy(env_id: str, agent: Agent, config: LoopConfig = LoopConfig(), *, seed: int = 0,
-                   callback: Callable | None = None, show_progress: bool = True, desc: str = "training",
-                   env_kwargs: dict | None = None, rng: np.random.Generator | None = None) -> RunResult:
-    """Train ``agent`` on ``env_id`` from a replay buffer.
-
-    Every step: a random action during the warm-up (``learning_starts`` steps, drawn
-    from ``rng``, by default one seeded with ``seed``), then ``agent.act``; the
-    transition goes into the buffer; every ``train_every`` steps ``gradient_steps``
-    calls of ``agent.update`` on uniformly sampled mini-batches; evaluations of
-    ``agent.policy`` every ``eval_every`` steps, off the clock.
-    """
-    from course.replay import ReplayBuffer
-
-    env = make_env(env_id, seed=seed, **(env_kwargs or {}))
-    obs_dim = env.observation_space.shape[0]
-    obs, _ = env.reset()
-    sim_dim = get_sim_state(env).size if config.record_sim_state else None
-    buffer = ReplayBuffer(config.buffer_size, obs_dim, env.action_space.shape, sim_state_dim=sim_dim, seed=seed)
-    rng = np.random.default_rng(seed) if rng is None else rng
-    schedule = EvalSchedule(config.eval_every, config.eval_episodes, config.stop_at)
-    monitor = Monitor(env_id, agent.policy, schedule, config.total_steps, seed=seed, show_progress=show_progress,
-                      desc=desc, env_kwargs=env_kwargs)
-    agent.episode_start()
-    for step in monitor.steps(config.total_steps):
-        if step <= config.learning_starts:
-            action = random_action(env.action_space, rng)
-        else:
-            action = agent.act(obs, step)
-        sim_state = get_sim_state(env) if config.record_sim_state else None
-        next_obs, reward, terminated, truncated, _ = env.step(action)
-        buffer.add(obs, action, reward, next_obs, terminated, truncated, sim_state)
-        obs = next_obs  # the real next observation is stored above, also when the episode ends here
-        if monitor.episodes.record(reward, terminated or truncated, step):
-            obs, _ = env.reset()
-            agent.episode_start()
-
-        if step > config.learning_starts and step % config.train_every == 0:
-            with monitor.updating():
-                for _ in range(config.gradient_steps):
-                    monitor.log(agent.update(buffer.sample(config.batch_size)))
-
-        if callback is not None and config.callback_every and step % config.callback_every == 0:
-            with monitor.paused():
-                callback(step, agent, buffer)
-        if monitor.evaluate_if_due(step):
-            break
-    env.close()
-    return monitor.result(agent, buffer)
+def train(run_loop: Callable[..., RunResult], env_id: str, make_agent: Callable[[gym.Space, gym.Space], object],
+          loop: object, *, seed: int, name: str, **run_kwargs) -> RunResult:
+    """What every trainer does once its agent's arguments are bound: ``make_agent(observation_space,
+    action_space)`` for ``env_id`` (made with the run's ``env_kwargs``), then ``run_loop(env_id, agent, loop,
+    seed=seed, **run_kwargs)``, with ``desc=name`` unless ``run_kwargs`` has a ``desc``."""
+    agent = make_agent(*spaces(env_id, **(run_kwargs.get("env_kwargs") or {})))
+    return run_loop(env_id, agent, loop, seed=seed, **{"desc": name, **run_kwargs})

@@ -5,13 +5,13 @@ and then draws states ``s`` from the replay buffer and compares, on the same
 states,
 
 * the **estimate**: the critic's value of the current policy, ``Q(s, mu(s))``
-  (:func:`course.offpolicy.value_estimate`; for TD3 that is ``Q_1``), with
+  (:func:`course.ddpg.value_estimate`; for TD3 that is ``Q_1``), with
 * the **true value**: the discounted return of the current deterministic
   policy (no exploration noise) started from ``s``, by Monte Carlo.
 
 A replayed observation alone does not let us restart the environment there, so
 the loop also stores the simulator state behind each observation
-(``LoopConfig(record_sim_state=True)``; see :func:`course.envs.get_sim_state`).
+(``OffPolicyConfig(record_sim_state=True)``; see :func:`course.envs.get_sim_state`).
 The probe restores it in one of ``n_states`` environments, and all of them are
 rolled out in lockstep, one batched actor forward per time step. Pendulum and
 the policy are deterministic, so one rollout per state is its exact value; in
@@ -45,10 +45,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 import torch
 
+from course.ddpg import value_estimate
 from course.envs import make_env, set_sim_state
-from course.loop import LoopConfig, RunResult
-from course.offpolicy import value_estimate
+from course.loop import RunResult
 from course.plotting import percentile_band
+from course.replay import OffPolicyConfig
 from course.seeds import run_seeds
 
 
@@ -167,10 +168,10 @@ def policy_returns(pool: EnvPool, policy: Callable[[np.ndarray], np.ndarray], si
 class BiasProbe:
     """A training-loop callback that measures estimated vs. true value of the current policy.
 
-    Use it as ``course.loop.run_off_policy(..., callback=probe)`` with
-    ``LoopConfig(record_sim_state=True, callback_every=k)``. Each call draws
+    Use it as ``course.replay.run_off_policy(..., callback=probe)`` with
+    ``OffPolicyConfig(record_sim_state=True, callback_every=k)``. Each call draws
     ``n_states`` distinct states from the buffer (all of it, not only the recent
-    part), evaluates :func:`~course.offpolicy.value_estimate` on their observations and rolls the
+    part), evaluates :func:`~course.ddpg.value_estimate` on their observations and rolls the
     agent's deterministic policy out from their simulator states.
 
     ``gamma=None`` uses the agent's own discount (``agent.config.gamma``): the
@@ -194,7 +195,7 @@ class BiasProbe:
 
     def __call__(self, step: int, agent, buffer) -> None:
         if buffer.sim_state is None:
-            raise ValueError("the buffer holds no simulator states: train with LoopConfig(record_sim_state=True)")
+            raise ValueError("the buffer holds no simulator states: train with OffPolicyConfig(record_sim_state=True)")
         gamma = agent.config.gamma if self.gamma is None else self.gamma
         idx = self.rng.choice(len(buffer), size=self.n_states, replace=len(buffer) < self.n_states)
         estimate = value_estimate(agent, torch.from_numpy(buffer.obs[idx])).numpy().astype(np.float64)
@@ -241,7 +242,7 @@ class BiasExperiment:
 
 
 def run_bias_experiment(env_id: str, trainers: Mapping[str, Callable[..., RunResult]], seeds: Sequence[int], *,
-                        loop: LoopConfig = LoopConfig(), measure_every: int = 1_000, n_states: int = 100,
+                        loop: OffPolicyConfig = OffPolicyConfig(), measure_every: int = 1_000, n_states: int = 100,
                         horizon: int = 400, show_progress: bool = True, keep_buffers: bool = False,
                         env_kwargs: dict | None = None) -> BiasExperiment:
     """Train every algorithm of ``trainers`` on ``env_id`` for every seed, with a :class:`BiasProbe`.

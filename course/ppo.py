@@ -1,12 +1,11 @@
-"""PPO (Schulman et al. 2017, "Proximal Policy Optimization Algorithms"), the second agent of the
-rollout loop (notebook 10).
+"""PPO (Schulman et al. 2017, "Proximal Policy Optimization Algorithms"), the agent of notebook 10.
 
-PPO keeps everything of A2C (course/onpolicy.py): the loop :func:`course.onpolicy.run_on_policy`,
-the ``(T, N)`` rollouts, the networks, GAE (the course's own, :func:`course.gae.gae`). What changes
-is :meth:`PPOAgent.update`: instead of one gradient step per rollout it runs ``M`` epochs of
-minibatch steps over the same ``T * N`` steps (seed 003's PPO box, line 8), against the
-log-probabilities stored when the rollout was collected, with the clipped surrogate keeping the new
-policy near the one that collected the data.
+PPO keeps everything of A2C (:mod:`course.a2c`): the loop :func:`course.rollout.run_on_policy`,
+the ``(T, N)`` rollouts, the network and acting (:class:`course.actor_critic.ActorCriticAgent`),
+GAE (the course's own, :func:`course.gae.gae`). What changes is :meth:`PPOAgent.update`:
+instead of one gradient step per rollout it runs ``M`` epochs of minibatch steps over the same
+``T * N`` steps (seed 003's PPO box, line 8), against the log-probabilities stored when the rollout
+was collected, with the clipped surrogate keeping the new policy near the one that collected the data.
 
 The holes a student fills (notebook 10), passed in as arguments; the answers live in solutions/:
 
@@ -29,6 +28,7 @@ with ``A_norm`` the minibatch's advantages standardised (SB3, ``normalize_advant
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -36,11 +36,10 @@ from dataclasses import dataclass
 import gymnasium as gym
 import torch
 
-from course.envs import spaces
+from course.actor_critic import ActorCriticAgent
 from course.gae import gae
-from course.loop import EvalSchedule, RunResult
-from course.onpolicy import A2CAgent, run_on_policy
-from course.rollout import Rollout
+from course.loop import RunResult, train
+from course.rollout import OnPolicyConfig, Rollout, run_on_policy
 
 
 @dataclass(frozen=True)
@@ -48,13 +47,10 @@ class PPOConfig:
     """PPO's hyper-parameters; defaults are RL-Zoo's tuned CartPole-v1 PPO (rl-baselines3-zoo,
     hyperparams/ppo.yml, CartPole-v1), the rest SB3's PPO defaults."""
 
-    n_envs: int = 8  # N = K workers (RL-Zoo: 8)
-    n_steps: int = 32  # T, steps per worker per rollout (RL-Zoo: 32)
     n_epochs: int = 20  # M, passes over each rollout (RL-Zoo: 20)
-    batch_size: int = 256  # minibatch size (RL-Zoo: 256, so one minibatch per epoch for 8 x 32)
-    total_steps: int = 100_000  # environment interactions (RL-Zoo: n_timesteps 1e5)
+    batch_size: int = 256  # minibatch size (RL-Zoo: 256, so one minibatch per epoch for PPO_LOOP's 8 x 32)
     lr: float = 1e-3  # Adam (RL-Zoo: lin_1e-3)
-    anneal: bool = True  # lr and clip_eps fall linearly to 0 over total_steps (RL-Zoo's lin_ schedules)
+    anneal: bool = True  # lr and clip_eps fall linearly to 0 over the run's total_steps (RL-Zoo's lin_ schedules)
     gamma: float = 0.98  # RL-Zoo: 0.98
     gae_lambda: float = 0.8  # RL-Zoo: 0.8
     clip_eps: float | None = 0.2  # epsilon of the clip (RL-Zoo: lin_0.2; Schulman et al. 2017); None: no clip
@@ -66,28 +62,30 @@ class PPOConfig:
     adam_eps: float = 1e-5  # SB3's on-policy policies
     hidden: tuple[int, ...] = (64, 64)  # SB3's MlpPolicy
     log_std_init: float = 0.0  # Gaussian policies: initial log std, in units of the half-width (SB3: 0)
-    stagger: int = 0  # > 1: desynchronise the workers first (course.rollout.stagger)
-    eval_every: int = 5_000  # environment steps between evaluations
-    eval_episodes: int = 5
-    stop_at: float | None = None  # stop once a mean evaluation return reaches this value
+
+
+# PPO's rollout loop, RL-Zoo's CartPole-v1: N = K = 8 workers of T = 32 steps, n_timesteps 1e5
+PPO_LOOP = OnPolicyConfig(n_envs=8, n_steps=32, total_steps=100_000, eval_every=5_000)
 
 
 # SB3's PPO defaults, the usual starting point on MuJoCo tasks: one worker of 2048 steps, M = 10 epochs of
 # minibatches of 64, gamma 0.99, lambda 0.95, Adam at a constant 3e-4 (SB3 ppo.py; Schulman et al. 2017,
 # Table 3). Notebook 10's HalfCheetah run, the grader's extended check and benchmarks/halfcheetah.py use it.
-MUJOCO = PPOConfig(n_envs=1, n_steps=2048, n_epochs=10, batch_size=64, gamma=0.99, gae_lambda=0.95, lr=3e-4,
-                   anneal=False)
+MUJOCO = PPOConfig(n_epochs=10, batch_size=64, gamma=0.99, gae_lambda=0.95, lr=3e-4, anneal=False)
+MUJOCO_LOOP = OnPolicyConfig(n_envs=1, n_steps=2048, total_steps=100_000, eval_every=5_000)
 
-class PPOAgent(A2CAgent):
+
+class PPOAgent(ActorCriticAgent):
     """PPO-CLIP from the student's ``ratio``, ``surrogate`` and (optional) ``diagnostics``; an
-    :class:`~course.onpolicy.OnPolicyAgent`. Acting, the networks and evaluation are A2CAgent's."""
+    :class:`~course.rollout.OnPolicyAgent`. ``total_steps`` is the run's budget, over which
+    ``config.anneal`` takes the learning rate and the clip range down to 0."""
 
     def __init__(self, observation_space: gym.spaces.Box, action_space: gym.Space, *, ratio: Callable,
                  surrogate: Callable, diagnostics: Callable | None = None, advantages: Callable = gae,
-                 config: PPOConfig = PPOConfig(), seed: int = 0):
-        super().__init__(observation_space, action_space, advantages=advantages, loss=None, config=config,
-                         seed=seed)
-        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr, eps=config.adam_eps)
+                 config: PPOConfig = PPOConfig(), total_steps: int = PPO_LOOP.total_steps, seed: int = 0):
+        super().__init__(observation_space, action_space, hidden=config.hidden, log_std_init=config.log_std_init,
+                         optimizer=functools.partial(torch.optim.Adam, lr=config.lr, eps=config.adam_eps), seed=seed)
+        self.config, self.total_steps, self.advantages_fn = config, total_steps, advantages
         self.ratio_fn, self.surrogate_fn, self.diagnostics_fn = ratio, surrogate, diagnostics
         if config.target_kl is not None and diagnostics is None:
             raise ValueError("target_kl needs the diagnostics function (approx KL)")
@@ -97,7 +95,7 @@ class PPOAgent(A2CAgent):
     def _schedule(self) -> tuple[float, float]:
         """(lr, clip eps) for this rollout: linear decay to 0 when ``anneal``; eps = inf without clipping."""
         c = self.config
-        frac = max(1.0 - self.done_steps / c.total_steps, 0.0) if c.anneal else 1.0
+        frac = max(1.0 - self.done_steps / self.total_steps, 0.0) if c.anneal else 1.0
         eps = math.inf if c.clip_eps is None else c.clip_eps * frac
         return c.lr * frac, eps
 
@@ -133,11 +131,7 @@ class PPOAgent(A2CAgent):
                 value_loss = ((returns[idx] - self.net.value(flat.obs[idx])) ** 2).mean()
                 entropy = dist.entropy().mean()
                 loss = policy_loss + c.value_coef * value_loss - c.entropy_coef * entropy
-                self.optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                if c.max_grad_norm is not None:
-                    torch.nn.utils.clip_grad_norm_(self.net.parameters(), c.max_grad_norm)
-                self.optimizer.step()
+                self.step(loss, c.max_grad_norm)
                 steps += 1
                 for key, value in (("policy_loss", policy_loss), ("value_loss", value_loss), ("entropy", entropy)):
                     sums[key] += value.item()
@@ -155,14 +149,12 @@ class PPOAgent(A2CAgent):
 
 
 def train_ppo(env_id: str, *, ratio: Callable, surrogate: Callable, diagnostics: Callable | None = None,
-              advantages: Callable = gae, config: PPOConfig = PPOConfig(), seed: int = 0, **run_kwargs) -> RunResult:
+              advantages: Callable = gae, config: PPOConfig = PPOConfig(), loop: OnPolicyConfig = PPO_LOOP,
+              seed: int = 0, **run_kwargs) -> RunResult:
     """PPO on ``env_id`` with the student's functions; ``run_kwargs`` go to
-    :func:`course.onpolicy.run_on_policy` (``callback``, ``show_progress``, ``desc``, ``env_kwargs``).
+    :func:`course.rollout.run_on_policy` (``callback``, ``show_progress``, ``desc``, ``env_kwargs``).
     ``result.logs`` holds, per rollout, the mean losses, ``epochs`` run, ``lr``, ``clip_eps`` and (with
     ``diagnostics``) ``approx_kl`` and ``clip_fraction`` of the updated policy against the old one."""
-    agent = PPOAgent(*spaces(env_id, **run_kwargs.get("env_kwargs", None) or {}), ratio=ratio,
-                     surrogate=surrogate, diagnostics=diagnostics, advantages=advantages, config=config, seed=seed)
-    schedule = EvalSchedule(config.eval_every, config.eval_episodes, config.stop_at)
-    return run_on_policy(env_id, agent, n_envs=config.n_envs, n_steps=config.n_steps,
-                         total_steps=config.total_steps, schedule=schedule, seed=seed,
-                         stagger_steps=config.stagger, **{"desc": "PPO", **run_kwargs})
+    make_agent = functools.partial(PPOAgent, ratio=ratio, surrogate=surrogate, diagnostics=diagnostics,
+                                   advantages=advantages, config=config, total_steps=loop.total_steps, seed=seed)
+    return train(run_on_policy, env_id, make_agent, loop, seed=seed, name="PPO", **run_kwargs)

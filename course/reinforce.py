@@ -16,8 +16,9 @@ ends, by one of two flags kept apart:
 
 So REINFORCE here always trains a critic ``V_phi`` (on the returns-to-go, by least squares); what
 :attr:`ReinforceConfig.baseline` switches is whether the policy's weights subtract it. The loop is
-:func:`course.onpolicy.run_on_policy` (evaluation, stop rule, :class:`course.loop.RunResult`); the
-agent is built from the student's functions, notebook 04's exercises:
+:func:`course.rollout.run_on_policy` (evaluation, stop rule, :class:`course.loop.RunResult`); the
+agent extends :class:`course.actor_critic.ActorCriticAgent` with the student's functions, notebook
+04's exercises:
 
 ==================  ======================================================================  =========
 hole                signature                                                               exercise
@@ -35,6 +36,7 @@ says what that changes; :mod:`course.tabular_pg` keeps it).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -42,10 +44,9 @@ from typing import NamedTuple
 import gymnasium as gym
 import torch
 
-from course.envs import spaces
-from course.loop import EvalSchedule, RunResult
-from course.onpolicy import A2CAgent, run_on_policy
-from course.rollout import Rollout
+from course.actor_critic import ActorCriticAgent
+from course.loop import RunResult, train
+from course.rollout import OnPolicyConfig, Rollout, run_on_policy
 
 
 class EpisodeBatch(NamedTuple):
@@ -78,9 +79,6 @@ class ReinforceConfig:
     """REINFORCE's hyper-parameters, set to learn CartPole-v1 in a few CPU-seconds with a small network
     (Williams 1992 for the algorithm; measured in notebook 04 and grader/suites/nb04_reinforce)."""
 
-    n_envs: int = 4  # N, workers stepped together (course.rollout)
-    n_steps: int = 256  # T, steps per worker per batch: B = N * T = 1024, several whole episodes
-    total_steps: int = 200_000  # environment interactions
     lr: float = 3e-3  # Adam, actor and critic (Spinning Up's VPG uses 3e-4 for pi, 1e-3 for V; ours is faster)
     gamma: float = 0.99
     baseline: bool = True  # weights = advantages(G, V_phi(s)) (exercise 3) instead of G
@@ -89,25 +87,28 @@ class ReinforceConfig:
     max_grad_norm: float | None = 0.5  # clip the gradient's global norm (SB3's default)
     hidden: tuple[int, ...] = (32, 32)  # CartPole solves with 2 x 32
     log_std_init: float = 0.0  # Gaussian policies: initial log std, in units of the half-width
-    eval_every: int = 10_000  # environment steps between evaluations
-    eval_episodes: int = 5
-    stop_at: float | None = None  # stop once a mean evaluation return reaches this value
 
 
-class ReinforceAgent(A2CAgent):
+# REINFORCE's rollout loop: N = 4 workers of T = 256 steps, so B = N * T = 1024 steps a batch, several whole
+# episodes
+REINFORCE_LOOP = OnPolicyConfig(n_envs=4, n_steps=256, total_steps=200_000, eval_every=10_000)
+
+
+class ReinforceAgent(ActorCriticAgent):
     """REINFORCE built from the student's ``reward_to_go``, ``loss`` and ``advantages``; an
-    :class:`course.onpolicy.OnPolicyAgent` of the rollout loop. Acting, the networks and evaluation are
-    A2CAgent's (softmax for a discrete action space; Gaussian with a state-independent std otherwise, whose
-    mean is what ``policy`` plays at test time); what differs is :meth:`update`."""
+    :class:`course.rollout.OnPolicyAgent`. Acting, the network and evaluation are the base's (softmax for
+    a discrete action space; Gaussian with a state-independent std otherwise, whose mean is what ``policy``
+    plays at test time); what is REINFORCE's is :meth:`update`."""
 
     def __init__(self, observation_space: gym.spaces.Box, action_space: gym.Space, *, reward_to_go: Callable,
                  loss: Callable, advantages: Callable | None = None, config: ReinforceConfig = ReinforceConfig(),
                  seed: int = 0):
         if config.baseline and advantages is None:
             raise ValueError("config.baseline needs the advantages function")
-        super().__init__(observation_space, action_space, advantages=advantages, loss=loss, config=config, seed=seed)
-        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr)  # not fused: as measured for 04
-        self.reward_to_go = reward_to_go
+        super().__init__(observation_space, action_space, hidden=config.hidden, log_std_init=config.log_std_init,
+                         optimizer=functools.partial(torch.optim.Adam, lr=config.lr),  # not fused: as measured for 04
+                         seed=seed)
+        self.config, self.reward_to_go, self.loss_fn, self.advantages_fn = config, reward_to_go, loss, advantages
 
     def weights(self, batch: EpisodeBatch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """(returns G (B,), the policy's weights (B,), V_phi(s) (B,) with gradient) of one batch."""
@@ -126,24 +127,18 @@ class ReinforceAgent(A2CAgent):
         policy_loss = self.loss_fn(log_probs, weights)
         value_loss = ((returns.detach() - values) ** 2).mean()  # the critic regresses on G (fixed targets)
         loss = policy_loss + c.value_coef * value_loss - c.entropy_coef * entropy.mean()
-        self.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        if c.max_grad_norm is not None:
-            torch.nn.utils.clip_grad_norm_(self.net.parameters(), c.max_grad_norm)
-        self.optimizer.step()
+        self.step(loss, c.max_grad_norm)
         ended = batch.terminated + batch.truncated
         return {"policy_loss": policy_loss.item(), "value_loss": value_loss.item(), "entropy": entropy.mean().item(),
                 "episodes_per_batch": float(ended.sum())}
 
 
 def train_reinforce(env_id: str, *, reward_to_go: Callable, loss: Callable, advantages: Callable | None = None,
-                    config: ReinforceConfig = ReinforceConfig(), seed: int = 0, **run_kwargs) -> RunResult:
+                    config: ReinforceConfig = ReinforceConfig(), loop: OnPolicyConfig = REINFORCE_LOOP, seed: int = 0,
+                    **run_kwargs) -> RunResult:
     """REINFORCE on ``env_id`` with the student's functions (``advantages`` only with ``config.baseline``);
-    ``run_kwargs`` go to :func:`course.onpolicy.run_on_policy` (``callback``, ``show_progress``, ``desc``,
+    ``run_kwargs`` go to :func:`course.rollout.run_on_policy` (``callback``, ``show_progress``, ``desc``,
     ``env_kwargs``)."""
-    agent = ReinforceAgent(*spaces(env_id, **run_kwargs.get("env_kwargs", None) or {}), reward_to_go=reward_to_go,
-                           loss=loss, advantages=advantages, config=config, seed=seed)
-    schedule = EvalSchedule(config.eval_every, config.eval_episodes, config.stop_at)
-    return run_on_policy(env_id, agent, n_envs=config.n_envs, n_steps=config.n_steps,
-                         total_steps=config.total_steps, schedule=schedule, seed=seed,
-                         **{"desc": "REINFORCE", **run_kwargs})
+    make_agent = functools.partial(ReinforceAgent, reward_to_go=reward_to_go, loss=loss, advantages=advantages,
+                                   config=config, seed=seed)
+    return train(run_on_policy, env_id, make_agent, loop, seed=seed, name="REINFORCE", **run_kwargs)

@@ -1,4 +1,4 @@
-"""Rollouts: T steps of N environments stepped together, the on-policy loops' data.
+"""Rollouts: T steps of N environments stepped together, and the rollout loop that collects them.
 
 An on-policy learner (A2C, PPO) does not replay old experience: it collects a
 fresh batch with its current policy, learns from it and throws it away. The
@@ -30,18 +30,29 @@ Three details decide whether the advantages computed from it are right:
 
 Shapes: ``obs (T, N, obs_dim)``; actions ``(T, N)`` int64 (discrete) or
 ``(T, N, act_dim)`` float32 (continuous); everything else ``(T, N)`` float32.
+
+The rollout loop, :func:`run_on_policy`, steps N environments together
+(:func:`make_vector_env`) for T steps with an :class:`OnPolicyAgent`'s current
+stochastic policy, hands the ``(T, N)`` :class:`Rollout` to ``agent.update`` and
+throws it away; then it collects the next one. Steps count environment
+interactions: one iteration is ``N * T`` of them, with N, T and the budget in an
+:class:`OnPolicyConfig`. Evaluations of ``agent.policy`` (the most likely action,
+no sampling) and the stop rule are :class:`course.loop.Monitor`'s, as in the
+replay loop, and the result is the same :class:`course.loop.RunResult`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import NamedTuple
+from dataclasses import dataclass
+from typing import NamedTuple, Protocol
 
 import gymnasium as gym
 import numpy as np
 import torch
 
 from course.envs import make_env
+from course.loop import EvalSchedule, Monitor, RunResult
 
 
 class Rollout(NamedTuple):
@@ -167,3 +178,77 @@ def stagger(envs: gym.vector.SyncVectorEnv, state: EnvState, max_steps: int, rng
                 obs, _ = env.reset()
                 state.phase[i] = 0
             state.obs[i] = obs
+
+
+# --------------------------------------------------------------------------- the rollout loop
+
+@dataclass(frozen=True)
+class OnPolicyConfig:
+    """The rollout loop's budget and schedule (shared by REINFORCE, A2C and PPO; each has its defaults)."""
+
+    n_envs: int = 16  # N, the workers stepped together
+    n_steps: int = 8  # T, steps per worker per rollout
+    total_steps: int = 100_000  # environment interactions (N * T per rollout)
+    stagger: int = 0  # > 1: each worker first plays Uniform{0..stagger-1} random steps (:func:`stagger`)
+    eval_every: int = 5_000  # environment steps between evaluations
+    eval_episodes: int = 5
+    stop_at: float | None = None  # stop once a mean evaluation return reaches this value
+
+
+class OnPolicyAgent(Protocol):
+    """What an agent of the rollout loop implements (REINFORCE, A2C and PPO, through
+    :class:`course.actor_critic.ActorCriticAgent`)."""
+
+    def act(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(N, obs_dim) -> sampled actions, their log-probabilities (N,), the values V(s) (N,)."""
+
+    def value(self, obs: torch.Tensor) -> torch.Tensor:
+        """(M, obs_dim) -> V(s), (M,)."""
+
+    def to_env(self, actions: torch.Tensor) -> np.ndarray:
+        """Sampled actions as the vector environment takes them (clipped to the box)."""
+
+    def policy(self, obs: np.ndarray):
+        """One observation -> the action evaluation plays (the most likely one)."""
+
+    def update(self, rollout: Rollout) -> dict[str, float]:
+        """Learn from one rollout; returns the numbers to log."""
+
+
+def run_on_policy(env_id: str, agent: OnPolicyAgent, loop: OnPolicyConfig = OnPolicyConfig(), *, seed: int = 0,
+                  callback: Callable[[int, OnPolicyAgent, Rollout, RolloutBuffer], None] | None = None,
+                  show_progress: bool = True, desc: str = "training", env_kwargs: dict | None = None) -> RunResult:
+    """Train ``agent`` on ``loop.n_envs`` copies of ``env_id``: collect ``loop.n_steps`` steps of each
+    (after ``loop.stagger``: :func:`stagger`), update, repeat, for ``total_steps // (n_envs * n_steps)``
+    updates. ``callback(step, agent, rollout, buffer)`` sees each rollout before the update, off the
+    clock (the buffer also has each step's ``phase``). Evaluations and the stop rule as in
+    :func:`course.replay.run_off_policy`."""
+    n_envs, n_steps, total_steps = loop.n_envs, loop.n_steps, loop.total_steps
+    schedule = EvalSchedule(loop.eval_every, loop.eval_episodes, loop.stop_at)
+    envs = make_vector_env(env_id, n_envs, seed, **(env_kwargs or {}))
+    obs, _ = envs.reset()  # each sub-environment's first reset is seeded (make_vector_env)
+    state = EnvState(obs)
+    stagger(envs, state, loop.stagger, np.random.default_rng(seed))
+    single = envs.single_action_space
+    buffer = RolloutBuffer(n_steps, n_envs, envs.single_observation_space.shape[0], single.shape)
+    per_iteration = n_envs * n_steps
+    monitor = Monitor(env_id, agent.policy, schedule, total_steps, seed=seed, n_envs=n_envs,
+                      show_progress=show_progress, desc=desc, env_kwargs=env_kwargs)
+    done_steps = 0
+
+    def on_step(rewards, ended):
+        nonlocal done_steps
+        done_steps += n_envs
+        monitor.episodes.record(rewards, ended, done_steps)
+
+    for step in monitor.steps(total_steps // per_iteration, per_iteration):
+        rollout = collect(envs, state, buffer, agent.act, agent.value, agent.to_env, on_step)
+        if callback is not None:
+            with monitor.paused():
+                callback(step, agent, rollout, buffer)
+        with monitor.updating():
+            monitor.log(agent.update(rollout))
+        if monitor.evaluate_if_due(step):
+            break
+    envs.close()
+    return monitor.result(agent)

@@ -1,10 +1,10 @@
 """Soft actor-critic (Haarnoja et al. 2018a, b) with automatic temperature tuning.
 
-SAC is the third agent of the replay loop (:func:`course.loop.run_off_policy`) and implements
-:class:`course.loop.Agent` directly: unlike DDPG and TD3 it has a *stochastic* actor and no target
+SAC is an agent of the replay loop (:func:`course.replay.run_off_policy`) and implements
+:class:`course.replay.OffPolicyAgent` directly: unlike DDPG and TD3 it has a *stochastic* actor and no target
 actor, it explores by sampling its own policy, and its critic target bootstraps from the online
 actor's next action. The student writes four functions; :class:`SACAgent` takes them as arguments
-(its holes), as :class:`course.offpolicy.TD3Agent` takes TD3's:
+(its holes), as :class:`course.td3.TD3Agent` takes TD3's:
 
 ==========================  ========================================================================
 ``sample(mean, log_std, eps, low, high) -> (action, log_prob)``
@@ -31,6 +31,7 @@ on the same sample (critics frozen), then soft-update the target critics.
 from __future__ import annotations
 
 import copy
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -40,10 +41,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from course.envs import spaces
-from course.loop import LoopConfig, RunResult, run_off_policy
+from course.loop import RunResult, train
 from course.networks import TwinCritic, as_tensor, mlp
-from course.replay import Batch
+from course.replay import Batch, OffPolicyConfig, run_off_policy
 
 # Haarnoja et al.'s reference code and SB3 (sac/policies.py) clamp the log-std to [-20, 2]: a floor so
 # that exp(log_std) cannot underflow, a ceiling so that tanh does not saturate from noise alone.
@@ -87,14 +87,14 @@ class SACConfig:
     critic_lr: float = 1e-3  # as actor_lr
     alpha_lr: float = 1e-3  # as actor_lr (SB3 uses one learning rate for all three)
     gamma: float = 0.99  # Haarnoja et al. 2018b, Table 1
-    tau: float = 0.02  # the course's short-run tau (course.offpolicy.ActorCriticConfig says why); paper 0.005
+    tau: float = 0.02  # the course's short-run tau (course.ddpg.ActorCriticConfig says why); paper 0.005
     init_alpha: float = 1.0  # SB3's ent_coef="auto" and CleanRL start at alpha = 1 (log alpha = 0)
     target_entropy: float | None = None  # None: -dim(A), Haarnoja et al. 2018b, Section 5
     fixed_alpha: float | None = None  # a number: no temperature tuning, alpha held at this value
 
 
 class SACAgent:
-    """SAC built from the student's four functions; a :class:`course.loop.Agent`.
+    """SAC built from the student's four functions; a :class:`course.replay.OffPolicyAgent`.
 
     ``act`` samples pi(. | s) (no added noise); ``policy`` plays the squashed mean; ``update`` is one
     step of temperature, critics and actor, then the soft update of the target critics (``soft_update``:
@@ -186,10 +186,11 @@ class SACAgent:
         return logs
 
 
-def train_sac(env_id: str, *, sample, target, actor_loss, temperature_loss, soft_update,
-              config: SACConfig = SACConfig(), loop: LoopConfig = LoopConfig(), seed: int = 0,
-              **run_kwargs) -> RunResult:
-    """SAC on ``env_id`` with the student's functions; ``run_kwargs`` go to :func:`course.loop.run_off_policy`."""
-    agent = SACAgent(*spaces(env_id, **(run_kwargs.get("env_kwargs") or {})), sample=sample, target=target, actor_loss=actor_loss,
-                     temperature_loss=temperature_loss, soft_update=soft_update, config=config, seed=seed)
-    return run_off_policy(env_id, agent, loop, seed=seed, **{"desc": "SAC", **run_kwargs})
+def train_sac(env_id: str, *, sample: Callable, target: Callable, actor_loss: Callable, temperature_loss: Callable,
+              soft_update: Callable, config: SACConfig = SACConfig(), loop: OffPolicyConfig = OffPolicyConfig(),
+              seed: int = 0, **run_kwargs) -> RunResult:
+    """SAC on ``env_id`` with the student's functions; ``run_kwargs`` go to :func:`course.replay.run_off_policy`
+    (``callback``, ``show_progress``, ``desc``, ``env_kwargs``)."""
+    make_agent = functools.partial(SACAgent, sample=sample, target=target, actor_loss=actor_loss,
+                                   temperature_loss=temperature_loss, soft_update=soft_update, config=config, seed=seed)
+    return train(run_off_policy, env_id, make_agent, loop, seed=seed, name="SAC", **run_kwargs)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from course import budget, fast_mode
-from course.envs import make_env
+from course.envs import get_sim_state, make_env, set_sim_state
 from course.plotting import percentile_band, plot_learning_curves, plot_value_grid, smooth
 
 
@@ -55,3 +55,17 @@ def test_plots_draw_one_line_and_band_per_curve():
     ax = plot_value_grid(np.array([[1.0, np.nan], [2.0, 3.0]]), policy=np.zeros((2, 2), int))
     assert len(ax.texts) == 3
     plt.close("all")
+
+
+@pytest.mark.parametrize("env_id", ["Pendulum-v1", "HalfCheetah-v5"])
+def test_sim_state_round_trip(env_id):
+    env = make_env(env_id, seed=0)
+    env.reset()
+    for _ in range(5):
+        env.step(env.action_space.sample())
+    state = get_sim_state(env)
+    obs, *_ = env.step(env.action_space.sample() * 0)
+    env.reset()
+    assert np.allclose(set_sim_state(env, state), env.unwrapped._get_obs())
+    again, *_ = env.step(env.action_space.sample() * 0)
+    assert np.allclose(again, obs)

@@ -1,12 +1,15 @@
 """course/loop.py: the pieces every training loop shares."""
 
-import gymnasium as gym
 import numpy as np
 import pytest
 
+from course.ddpg import train_ddpg
 from course.envs import make_env
-from course.loop import (EpisodeLog, EvalSchedule, LoopConfig, Monitor, RunResult, eval_seed, evaluate,
-                         random_action, run_off_policy)
+from course.loop import EpisodeLog, EvalSchedule, Monitor, RunResult, eval_seed, evaluate
+from course.replay import OffPolicyConfig
+from course.sac import SACConfig, train_sac
+from course.td3 import TD3Config, train_td3
+from solutions import nb06_ddpg, nb07_td3, nb08_sac
 
 
 def test_episode_log_keeps_each_environment_apart():
@@ -71,50 +74,22 @@ def test_run_result_reads_curves_and_thresholds():
     assert r.first_step_above(6.0) is None and r.seconds_to(6.0) is None
 
 
-def test_random_action_matches_the_space():
-    rng = np.random.default_rng(0)
-    assert random_action(gym.spaces.Discrete(3), rng) in (0, 1, 2)
-    a = random_action(gym.spaces.Box(-2.0, 2.0, (2,)), rng)
-    assert a.dtype == np.float32 and a.shape == (2,) and np.all(np.abs(a) <= 2)
-
-
-class CountingAgent:
-    """The smallest Agent: random actions, counts of what the loop asked for."""
-
-    def __init__(self):
-        self.acts, self.updates, self.episodes, self.rng = [], 0, 0, np.random.default_rng(0)
-
-    def act(self, obs, step):
-        self.acts.append(step)
-        return int(self.rng.integers(2))
-
-    def policy(self, obs):
-        return 0
-
-    def update(self, batch):
-        self.updates += 1
-        assert batch.obs.shape == (8, 4)
-        return {"n": float(self.updates)}
-
-    def episode_start(self):
-        self.episodes += 1
-
-
-def test_replay_loop_follows_its_schedule():
-    agent = CountingAgent()
-    config = LoopConfig(total_steps=120, buffer_size=500, batch_size=8, learning_starts=40, train_every=4,
-                        gradient_steps=3, eval_every=60, eval_episodes=1)
-    r = run_off_policy("CartPole-v1", agent, config, seed=0, show_progress=False)
-    assert agent.acts == list(range(41, 121))  # the agent acts only after the warm-up
-    assert agent.updates == (120 - 40) // 4 * 3 == len(r.logs["n"])
-    assert agent.episodes == len(r.episode_returns) + 1  # one at the start, one after each episode
-    assert r.eval_steps.tolist() == [60, 120] and len(r.buffer) == 120
-    assert r.update_seconds <= r.train_seconds
-
-
-@pytest.mark.parametrize("seed", [0, 1])
-def test_replay_loop_is_reproducible(seed):
-    config = LoopConfig(total_steps=60, learning_starts=60, eval_every=60, eval_episodes=1)
-    a, b = (run_off_policy("CartPole-v1", CountingAgent(), config, seed=seed, show_progress=False) for _ in range(2))
-    np.testing.assert_array_equal(a.buffer.action, b.buffer.action)
-    np.testing.assert_array_equal(a.episode_returns, b.episode_returns)
+@pytest.mark.parametrize("algo", ["ddpg", "td3", "sac"])
+def test_trainers_build_their_networks_for_the_runs_env_kwargs(algo):
+    """env_kwargs that change the observation space (HalfCheetah with its x position: 18 dimensions, not 17)
+    reach the networks as well as the environments (course.loop.train makes the agent for them)."""
+    holes = {
+        "ddpg": (train_ddpg, dict(ou_step=nb06_ddpg.ou_noise_step, soft_update=nb06_ddpg.soft_update,
+                                  critic_target=nb06_ddpg.ddpg_critic_target, actor_loss=nb06_ddpg.ddpg_actor_loss)),
+        "td3": (train_td3, dict(target=nb07_td3.td3_target, critic_loss=nb07_td3.twin_critic_loss,
+                                delay_rule=nb07_td3.update_actor_now, actor_loss=nb06_ddpg.ddpg_actor_loss,
+                                soft_update=nb06_ddpg.soft_update, config=TD3Config(hidden=(16, 16)))),
+        "sac": (train_sac, dict(sample=nb08_sac.squashed_gaussian_sample, target=nb08_sac.soft_target,
+                                actor_loss=nb08_sac.sac_actor_loss, temperature_loss=nb08_sac.temperature_loss,
+                                soft_update=nb06_ddpg.soft_update, config=SACConfig(hidden=(16, 16)))),
+    }
+    train, kwargs = holes[algo]
+    loop = OffPolicyConfig(total_steps=40, learning_starts=20, batch_size=8, eval_every=40, eval_episodes=1)
+    r = train("HalfCheetah-v5", **kwargs, loop=loop, seed=0, show_progress=False,
+              env_kwargs={"exclude_current_positions_from_observation": False, "max_episode_steps": 20})
+    assert r.buffer.obs.shape[1] == 18 and len(r.eval_returns) == 1

@@ -7,22 +7,13 @@ import pytest
 import torch
 
 from course.envs import get_sim_state, make_env, set_sim_state, spaces
-from course.loop import LoopConfig, run_off_policy
-from course.offpolicy import DDPGAgent, TD3Agent, TD3Config
+from course.ddpg import DDPGAgent
 from course.overestimation import (BiasProbe, EnvPool, PendulumPool, plot_bias, policy_returns,
                                    run_bias_experiment, truncation_bound)
-from course.replay import ReplayBuffer
+from course.replay import OffPolicyConfig, ReplayBuffer, run_off_policy
+from course.td3 import TD3Agent, TD3Config
 
 GAMMA = 0.99
-
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    # Single-state forward passes: extra torch threads only add overhead (and wait on a busy machine).
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 def td3_agent(env_id="Pendulum-v1", seed=0, **config):
@@ -193,7 +184,7 @@ def test_run_bias_experiment_shapes_and_plot():
                           soft_update=None, seed=seed)
         return run_off_policy(env_id, agent, loop, seed=seed, callback=callback, show_progress=False, desc=desc)
 
-    loop = LoopConfig(total_steps=300, learning_starts=100, eval_every=300, eval_episodes=1)
+    loop = OffPolicyConfig(total_steps=300, learning_starts=100, eval_every=300, eval_episodes=1)
     exp = run_bias_experiment("Pendulum-v1", {"A": trainer, "B": trainer}, [0, 1], loop=loop, measure_every=100,
                               n_states=8, horizon=30, show_progress=False)
     np.testing.assert_array_equal(exp.steps, [100, 200, 300])

@@ -2,62 +2,26 @@
 agent built from the student's functions, on a tiny environment whose numbers are known by hand and on
 short CartPole and Pendulum runs."""
 
-import gymnasium as gym
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
 
 from course.envs import spaces
-from course.reinforce import ReinforceAgent, ReinforceConfig, episode_batch, train_reinforce
-from course.rollout import EnvState, RolloutBuffer, collect
+from course.reinforce import REINFORCE_LOOP, ReinforceAgent, ReinforceConfig, episode_batch, train_reinforce
+from course.rollout import EnvState, RolloutBuffer, collect, make_vector_env
 from solutions.nb04_reinforce import normalized_advantages, reinforce_loss, reward_to_go
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
-class Counter(gym.Env):
-    """obs = (k, column); reward k + 1; terminates when k reaches ``term_at`` (None: never)."""
-
-    observation_space = gym.spaces.Box(-1e3, 1e3, (2,), np.float32)
-    action_space = gym.spaces.Discrete(2)
-
-    def __init__(self, column, term_at):
-        self.column, self.term_at, self.k = column, term_at, 0
-
-    def _obs(self):
-        return np.array([self.k, self.column], dtype=np.float32)
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        self.k = 0
-        return self._obs(), {}
-
-    def step(self, action):
-        reward = float(self.k + 1)
-        self.k += 1
-        return self._obs(), reward, self.term_at is not None and self.k >= self.term_at, False, {}
-
-
-def _tiny_batch():
-    """Column 0 terminates every 3 steps, column 1 is cut by a 2-step time limit; T = 5."""
-    envs = gym.vector.SyncVectorEnv([lambda: Counter(0, term_at=3),
-                                     lambda: gym.wrappers.TimeLimit(Counter(1, term_at=None), 2)],
-                                    autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
-    state = EnvState(envs.reset(seed=0)[0])
-    buffer = RolloutBuffer(5, 2, obs_dim=2)
-    act = lambda obs: (torch.zeros(len(obs), dtype=torch.int64), torch.zeros(len(obs)), 10 + obs[:, 0])  # noqa: E731
-    rollout = collect(envs, state, buffer, act, lambda obs: 10 + obs[:, 0], lambda a: a.numpy())
+def tiny_batch(counter_rollout):
+    """The conftest's tiny rollout (T = 5) with the critic V(k, column) = 10 + k, and its episode batch."""
+    rollout, _ = counter_rollout(lambda obs: 10 + obs[:, 0])
     return rollout, episode_batch(rollout)
 
 
-def test_episode_batch_lays_out_worker_by_worker():
-    rollout, batch = _tiny_batch()
+def test_episode_batch_lays_out_worker_by_worker(counter_rollout):
+    rollout, batch = tiny_batch(counter_rollout)
     assert batch.rewards.tolist() == [1, 2, 3, 1, 2, 1, 2, 1, 2, 1]  # column 0, then column 1
     assert batch.obs[:, 1].tolist() == [0] * 5 + [1] * 5
     assert batch.terminated.tolist() == [0, 0, 1, 0, 0, 0, 0, 0, 0, 0]
@@ -68,8 +32,8 @@ def test_episode_batch_lays_out_worker_by_worker():
     assert rollout.truncated[-1, 0] == 0, "the rollout itself is left as it was"
 
 
-def test_reward_to_go_on_the_tiny_batch():
-    _, batch = _tiny_batch()
+def test_reward_to_go_on_the_tiny_batch(counter_rollout):
+    _, batch = tiny_batch(counter_rollout)
     G = reward_to_go(batch.rewards, batch.terminated, batch.truncated, batch.next_values, 0.5)
     # column 0: 1 + 0.5 (2 + 0.5 * 3) = 2.75, 3.5, 3 (terminated); then 1 + 0.5 (2 + 0.5 * 12) = 5, 8
     assert torch.allclose(G[:5], torch.tensor([2.75, 3.5, 3.0, 5.0, 8.0]))
@@ -85,9 +49,10 @@ def test_baseline_needs_the_advantages_function():
 
 @pytest.mark.parametrize("baseline", [False, True])
 def test_short_cartpole_run(baseline):
-    config = ReinforceConfig(total_steps=2048, baseline=baseline, eval_every=1024, eval_episodes=1)
+    loop = replace(REINFORCE_LOOP, total_steps=2048, eval_every=1024, eval_episodes=1)
     result = train_reinforce("CartPole-v1", reward_to_go=reward_to_go, loss=reinforce_loss,
-                             advantages=normalized_advantages, config=config, seed=0, show_progress=False)
+                             advantages=normalized_advantages, config=ReinforceConfig(baseline=baseline), loop=loop,
+                             seed=0, show_progress=False)
     assert len(result.eval_returns) == 2 and len(result.episode_returns) > 10
     assert set(result.logs) >= {"policy_loss", "value_loss", "entropy"}
 
@@ -96,7 +61,6 @@ def test_the_update_moves_the_critic_only_through_its_own_loss():
     """With the weights detached (the exercises' contract), the critic's gradient is the value loss's alone."""
     agent = ReinforceAgent(*spaces("CartPole-v1"), reward_to_go=reward_to_go, loss=reinforce_loss,
                            advantages=normalized_advantages, config=ReinforceConfig(value_coef=0.0, lr=1e-2), seed=0)
-    from course.rollout import make_vector_env
     envs = make_vector_env("CartPole-v1", 4, 0)
     state = EnvState(envs.reset()[0])
     rollout = collect(envs, state, RolloutBuffer(32, 4, 4), agent.act, agent.value, agent.to_env)
@@ -116,6 +80,6 @@ def test_gaussian_policy_plays_its_clipped_mean():
     mean = agent.net.mode(torch.as_tensor(obs)[None])[0].detach().numpy()
     assert action.shape == (1,) and np.allclose(action, np.clip(mean, -2, 2))
     result = train_reinforce("Pendulum-v1", reward_to_go=reward_to_go, loss=reinforce_loss,
-                             advantages=normalized_advantages, config=ReinforceConfig(total_steps=1024, eval_every=10**9),
+                             advantages=normalized_advantages, loop=replace(REINFORCE_LOOP, total_steps=1024, eval_every=10**9),
                              seed=0, show_progress=False)
     assert np.isfinite(result.logs["policy_loss"]).all()

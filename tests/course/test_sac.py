@@ -9,8 +9,7 @@ import pytest
 import torch
 
 from course.envs import spaces
-from course.loop import LoopConfig
-from course.replay import Batch
+from course.replay import Batch, OffPolicyConfig
 from course.sac import LOG_STD_MAX, LOG_STD_MIN, SACAgent, SACConfig, SquashedGaussianActor, train_sac
 from solutions import nb08_sac as S
 
@@ -122,8 +121,7 @@ def test_config_is_frozen_and_target_entropy_defaults_to_minus_dim():
 
 def test_short_run_on_pendulum():
     torch.set_num_threads(1)
-    result = train_sac("Pendulum-v1", **FUNCTIONS, loop=LoopConfig(total_steps=600, learning_starts=400, eval_every=300,
-                                                                   eval_episodes=1, batch_size=32),
-                       seed=0, show_progress=False)
+    loop = OffPolicyConfig(total_steps=600, learning_starts=400, eval_every=300, eval_episodes=1, batch_size=32)
+    result = train_sac("Pendulum-v1", **FUNCTIONS, loop=loop, seed=0, show_progress=False)
     assert len(result.logs["alpha"]) == 200 and list(result.eval_steps) == [300, 600]
     assert result.logs["alpha"][-1] < 1.0  # the entropy of a fresh policy is above -1: alpha falls from 1

@@ -1,14 +1,16 @@
 """course.seeds.run_seeds: seeds on every core, with the numbers of one after the other."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
 
-from course.onpolicy import A2CConfig, train_a2c
+from course.a2c import A2C_LOOP, A2CConfig, train_a2c
 from course.seeds import SeedError, default_jobs, run_seeds
 from solutions.nb09_a2c_gae import a2c_loss, gae_advantages
 
-CONFIG = A2CConfig(n_envs=4, n_steps=5, total_steps=1_000, eval_every=500, eval_episodes=1)
+LOOP = replace(A2C_LOOP, n_envs=4, n_steps=5, total_steps=1_000, eval_every=500, eval_episodes=1)
 
 
 def _same(a, b) -> bool:
@@ -17,13 +19,13 @@ def _same(a, b) -> bool:
 
 
 def test_workers_give_the_sequential_numbers_bit_for_bit_with_a_closure_as_train():
-    scale = {"lr": CONFIG.lr}  # a closure over the caller's state, as a notebook cell would write it
+    scale = {"lr": A2CConfig().lr}  # a closure over the caller's state, as a notebook cell would write it
 
     def train(seed):
         start = (np.random.rand(), torch.rand(1).item())  # the global random state each seed starts from
         np.random.seed(seed)  # ... which this train then spoils for whatever runs after it
         r = train_a2c("CartPole-v1", advantages=gae_advantages, loss=a2c_loss,
-                      config=A2CConfig(**{**CONFIG.__dict__, "lr": scale["lr"]}), seed=seed, show_progress=False)
+                      config=A2CConfig(lr=scale["lr"]), loop=LOOP, seed=seed, show_progress=False)
         return r, start
 
     sequential = run_seeds(train, [0, 1, 2], jobs=1, show_progress=False)
@@ -35,7 +37,7 @@ def test_workers_give_the_sequential_numbers_bit_for_bit_with_a_closure_as_train
 
 def test_a_lambda_and_an_agent_holding_the_callers_functions_come_back():
     results = run_seeds(lambda s: train_a2c("CartPole-v1", advantages=lambda *a, **k: gae_advantages(*a, **k),
-                                            loss=a2c_loss, config=CONFIG, seed=s, show_progress=False),
+                                            loss=a2c_loss, loop=LOOP, seed=s, show_progress=False),
                         [3, 4], jobs=2, show_progress=False)
     assert [len(r.eval_returns) for r in results] == [2, 2]
 

@@ -7,17 +7,17 @@ from __future__ import annotations
 
 import inspect
 import textwrap
+from dataclasses import replace
 
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch
 
-from course.dqn import DQNConfig, train_dqn
+from course.dqn import DQN_LOOP, train_dqn
 from course.networks import Actor, QNetwork, TwinCritic
-from course.loop import LoopConfig
-from course.offpolicy import TD3Config, train_td3
-from course.replay import Batch
+from course.replay import Batch, OffPolicyConfig
+from course.td3 import TD3Config, train_td3
 from grader.protocol import CheckTimeout, StudentError
 from grader.remote import Functions, StudentProcess
 from solutions import nb03_dqn, nb06_ddpg, nb07_td3
@@ -177,12 +177,12 @@ def test_dqn_trained_through_the_proxy_is_bit_identical_to_in_process():
     """The module cache sends the target network only when its version counter moved: a stale
     copy would change the run. 2000 steps: 1000 of updates and ten hard target copies."""
     torch.set_num_threads(1)
-    config = DQNConfig(total_steps=2000, eval_every=500, eval_episodes=2)
+    loop = replace(DQN_LOOP, total_steps=2000, eval_every=500, eval_episodes=2)
     student, remote_target = _remote(inspect.getsource(nb03_dqn.dqn_target), "dqn_target", imports=("import torch",),
                                      cpu_s=120)
     try:
         args = ("CartPole-v1",)
-        kw = dict(loss=nb03_dqn.dqn_loss, epsilon=nb03_dqn.linear_epsilon, config=config, seed=1, show_progress=False)
+        kw = dict(loss=nb03_dqn.dqn_loss, epsilon=nb03_dqn.linear_epsilon, loop=loop, seed=1, show_progress=False)
         here = train_dqn(*args, target=nb03_dqn.dqn_target, **kw)
         there = train_dqn(*args, target=remote_target, **kw)
     finally:
@@ -197,7 +197,7 @@ def test_td3_trained_through_the_proxy_is_bit_identical_to_in_process():
     torch.set_num_threads(1)
     source = inspect.getsource(nb07_td3.td3_target)
     student, remote_target = _remote(source, "td3_target", imports=("import torch",), cpu_s=120)
-    loop = LoopConfig(total_steps=1400, eval_every=700, eval_episodes=1)
+    loop = OffPolicyConfig(total_steps=1400, eval_every=700, eval_episodes=1)
     kw = dict(critic_loss=nb07_td3.twin_critic_loss, delay_rule=nb07_td3.update_actor_now,
               actor_loss=nb06_ddpg.ddpg_actor_loss, soft_update=nb06_ddpg.soft_update, config=TD3Config(), loop=loop,
               seed=0, show_progress=False)

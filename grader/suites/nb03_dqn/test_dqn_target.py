@@ -1,10 +1,11 @@
 """Checks for ``dqn_target(target_net, batch, gamma) -> y``."""
 
 import time
+from dataclasses import replace
 
 import torch
 
-from course.dqn import DQNConfig, train_dqn
+from course.dqn import DQN_LOOP, train_dqn
 from grader.checks import Hint, check
 from grader.suites.nb03_dqn.batches import (TableQ, as_targets, cartpole_batch, check_bootstrap_mask, hand_batch,
                                              network_pair, show, with_random_rewards)
@@ -95,18 +96,18 @@ def test_uses_only_target_net_and_next_states(submission):
 
 
 @check(exercise="dqn_target", points=3, visibility="hidden", timeout=60, after_others=True,
-       message="Inside the course's DQN loop (CartPole-v1, DQNConfig defaults, the reference loss and "
+       message="Inside the course's DQN loop (CartPole-v1, DQNConfig and DQN_LOOP defaults, the reference loss and "
                "epsilon schedule), your target should let the greedy policy reach a mean evaluation "
                "return of 475 within 10000 environment steps on at least 2 of 3 seeds.")
 def test_learns_cartpole(submission, reference):
     torch.set_num_threads(1)  # small networks: threads only add overhead
-    config = DQNConfig(total_steps=LEARNING_STEPS, stop_at=475.0)
+    loop = replace(DQN_LOOP, total_steps=LEARNING_STEPS, stop_at=475.0)
     best = []  # best mean evaluation return of each seed run so far
     needed = len(LEARNING_SEEDS) // 2 + 1
     start = time.perf_counter()
     for seed in LEARNING_SEEDS:
-        result = train_dqn("CartPole-v1", submission.dqn_target, reference.dqn_loss, reference.linear_epsilon,
-                           config, seed=seed, show_progress=False)
+        result = train_dqn("CartPole-v1", target=submission.dqn_target, loss=reference.dqn_loss,
+                           epsilon=reference.linear_epsilon, loop=loop, seed=seed, show_progress=False)
         best.append(float(result.eval_returns.max()))
         wins = sum(b >= 475.0 for b in best)
         if wins >= needed or len(best) - wins > len(LEARNING_SEEDS) - needed:

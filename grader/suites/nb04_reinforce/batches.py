@@ -11,13 +11,15 @@ flat batch. Pendulum never terminates: its batches get terminations set by hand.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import cache
 from typing import NamedTuple
 
 import torch
 
 from course.envs import spaces
-from course.reinforce import EpisodeBatch, ReinforceAgent, ReinforceConfig, episode_batch, train_reinforce
+from course.reinforce import (REINFORCE_LOOP, EpisodeBatch, ReinforceAgent, ReinforceConfig, episode_batch,
+                              train_reinforce)
 from course.rollout import EnvState, Rollout, RolloutBuffer, collect, make_vector_env
 from grader.checks import Hint
 from grader.suites.common import as_loss, majority_learns  # noqa: F401  (as_loss: the tests import it from here)
@@ -169,7 +171,7 @@ def require_cartpole_learning(reward_to_go, loss, advantages) -> None:
     100k steps on a majority of seeds 0-2; otherwise a :class:`Hint` with each seed's outcome.
 
     Budget measured with the reference solutions, ``train_reinforce("CartPole-v1", reward_to_go=...,
-    loss=..., advantages=..., config=ReinforceConfig(total_steps=200_000, stop_at=475.0), seed=s)`` for
+    loss=..., advantages=..., loop=replace(REINFORCE_LOOP, total_steps=200_000, stop_at=475.0), seed=s)`` for
     s = 0..9 (evaluations every 10,240 steps, 5 episodes), one process at a time under ``nice``: the first
     evaluation at 475 came at 50k, 41k, 41k, 50k, 41k, 50k, 50k, 60k, 50k and 71k steps (median 50k),
     8-15 CPU-seconds each on a 2-core machine at load 8-13. The checks use seeds 0-2 (41k-50k) and give
@@ -177,7 +179,7 @@ def require_cartpole_learning(reward_to_go, loss, advantages) -> None:
     """
     def train(seed):
         return train_reinforce(CARTPOLE, reward_to_go=reward_to_go, loss=loss, advantages=advantages,
-                               config=ReinforceConfig(total_steps=LEARN_STEPS, stop_at=LEARN_AT), seed=seed,
+                               loop=replace(REINFORCE_LOOP, total_steps=LEARN_STEPS, stop_at=LEARN_AT), seed=seed,
                                show_progress=False)
 
     wins, lines = majority_learns(train, seeds=(0, 1, 2))

@@ -26,7 +26,7 @@ import torch
 
 from course.envs import make_env
 from course.networks import Actor, Critic, TwinCritic
-from course.loop import LoopConfig
+from course.replay import OffPolicyConfig
 from course.replay import Batch, ReplayBuffer
 from grader.checks import Hint
 from grader.suites.common import as_finite, check_follows_target  # noqa: F401 -- as_finite re-exported
@@ -179,11 +179,11 @@ def as_loss(loss) -> torch.Tensor:
 
 # --------------------------------------------------------------------------- learning runs
 
-def pendulum_loop(total_steps: int) -> LoopConfig:
+def pendulum_loop(total_steps: int) -> OffPolicyConfig:
     """The learning checks' budget on Pendulum: the course's defaults, stopping at -250.
 
     Measured with the reference solutions (``.venv/bin/python`` on this repository, evaluations every
     500 steps): DDPG reaches -250 at 2000-3500 steps on seeds 0-9, TD3 at 2500-5000 (median 3000),
     about 2 ms per step here. The checks give DDPG 5000 steps and TD3 6000, and use seeds 0-2.
     """
-    return LoopConfig(total_steps=total_steps, stop_at=-250.0, eval_every=500, eval_episodes=5)
+    return OffPolicyConfig(total_steps=total_steps, stop_at=-250.0, eval_every=500, eval_episodes=5)

@@ -4,7 +4,7 @@ import copy
 
 import torch
 
-from course.offpolicy import train_ddpg
+from course.ddpg import train_ddpg
 from course.replay import Batch
 from grader.checks import Hint, check
 from grader.suites.common import majority_learns

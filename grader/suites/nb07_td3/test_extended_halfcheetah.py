@@ -10,8 +10,8 @@ long for routine grading. The check keeps tau = 0.005, the setting those
 numbers were measured with (the course default, 0.02, is tuned for Pendulum).
 """
 
-from course.loop import LoopConfig
-from course.offpolicy import TD3Config, train_td3
+from course.replay import OffPolicyConfig
+from course.td3 import TD3Config, train_td3
 from grader.checks import Hint, check
 from grader.suites.common import HALFCHEETAH_RANDOM_RETURN, majority_learns
 from grader.suites.nb06_ddpg.batches import CHEETAH
@@ -24,7 +24,7 @@ from grader.suites.nb06_ddpg.batches import CHEETAH
                "environment steps for a majority of 3 seeds.")
 def test_td3_learns_halfcheetah(submission, reference):
     def train(seed):
-        loop = LoopConfig(total_steps=20_000, stop_at=HALFCHEETAH_RANDOM_RETURN + 600, eval_every=2_000,
+        loop = OffPolicyConfig(total_steps=20_000, stop_at=HALFCHEETAH_RANDOM_RETURN + 600, eval_every=2_000,
                           eval_episodes=1)
         return train_td3(CHEETAH, target=submission.td3_target, critic_loss=reference.twin_critic_loss,
                          delay_rule=reference.update_actor_now, actor_loss=reference.ddpg_actor_loss,

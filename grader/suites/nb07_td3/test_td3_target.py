@@ -16,7 +16,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from course.offpolicy import TD3Config, train_td3
+from course.td3 import TD3Config, train_td3
 from course.replay import Batch
 from grader.checks import Hint, check
 from grader.suites.common import majority_learns

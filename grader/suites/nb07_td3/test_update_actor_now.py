@@ -1,7 +1,7 @@
 """Checks for ``update_actor_now(n_critic_updates, policy_delay) -> bool``.
 
 ``n_critic_updates`` counts the critic updates done so far, the current one included: the agent
-calls the rule with 1, 2, 3, ... (course.offpolicy.TD3Agent.update).
+calls the rule with 1, 2, 3, ... (course.td3.TD3Agent.update).
 """
 
 import numpy as np

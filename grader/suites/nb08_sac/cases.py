@@ -19,7 +19,7 @@ import gymnasium as gym
 import torch
 from torch import distributions as D
 
-from course.loop import LoopConfig
+from course.replay import OffPolicyConfig
 from course.sac import SACConfig, SquashedGaussianActor, train_sac
 from grader.checks import Hint
 from grader.suites.common import majority_learns
@@ -99,7 +99,7 @@ def grad_of(t: torch.Tensor) -> torch.Tensor:
 
 # --------------------------------------------------------------------------- learning runs
 
-def pendulum_loop(total_steps: int) -> LoopConfig:
+def pendulum_loop(total_steps: int) -> OffPolicyConfig:
     """The SAC learning check's budget on Pendulum: the loop's defaults, stopping at -250.
 
     Measured with the reference solutions, ``train_sac("Pendulum-v1", ..., config=SACConfig(),
@@ -108,7 +108,7 @@ def pendulum_loop(total_steps: int) -> LoopConfig:
     3250), 11.5-20 s of CPU each (evaluations included) on a 2-core machine at load 8-13. The check uses
     seeds 0-2 (3000-4500) and gives them 8000 steps.
     """
-    return LoopConfig(total_steps=total_steps, stop_at=-250.0, eval_every=500, eval_episodes=5)
+    return OffPolicyConfig(total_steps=total_steps, stop_at=-250.0, eval_every=500, eval_episodes=5)
 
 
 def require_pendulum_learning(reference, total_steps: int, **functions) -> None:

@@ -9,7 +9,7 @@ import copy
 
 import torch
 
-from course.loop import LoopConfig
+from course.replay import OffPolicyConfig
 from course.replay import Batch
 from course.sac import SACConfig, train_sac
 from grader.checks import Hint, check
@@ -183,7 +183,7 @@ def test_sac_learns_halfcheetah(submission, reference):
     one-episode evaluations every 2k steps -8, -194, 16, -12, 123, 54, 85, 479, so random + 600 = 300 came at 16k.
     Seeds 1 and 2 were not measured; the check gives every seed 30k steps for that reason."""
     def train(seed):
-        loop = LoopConfig(total_steps=30_000, stop_at=HALFCHEETAH_RANDOM_RETURN + 600, eval_every=2_000,
+        loop = OffPolicyConfig(total_steps=30_000, stop_at=HALFCHEETAH_RANDOM_RETURN + 600, eval_every=2_000,
                           eval_episodes=1)
         return train_sac(CHEETAH, sample=reference.squashed_gaussian_sample, target=submission.soft_target,
                          actor_loss=reference.sac_actor_loss, temperature_loss=reference.temperature_loss,

@@ -3,7 +3,7 @@ with the checks).
 
 :func:`hand_rollout` is a 2-column rollout whose numbers are small enough to work out by hand (the
 check messages show them). :func:`real_rollout` collects T x N steps of CartPole-v1 with a course
-:class:`~course.onpolicy.A2CAgent` (untrained, its critic scaled up so that values are of the order of
+:class:`~course.a2c.A2CAgent` (untrained, its critic scaled up so that values are of the order of
 returns), with a short time limit, so that terminations (the pole falls) and truncations (the limit)
 both occur, at different steps in different columns. Pendulum never terminates: its rollouts get
 terminations set by hand (:func:`with_terminations`), as the DDPG checks do.
@@ -11,14 +11,15 @@ terminations set by hand (:func:`with_terminations`), as the DDPG checks do.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import cache
 from typing import NamedTuple
 
 import numpy as np
 import torch
 
+from course.a2c import A2C_LOOP, A2CAgent, A2CConfig, train_a2c
 from course.envs import spaces
-from course.onpolicy import A2CAgent, A2CConfig, train_a2c
 from course.rollout import EnvState, Rollout, RolloutBuffer, collect, make_vector_env
 from grader.checks import Hint
 from grader.suites.common import as_loss, majority_learns  # noqa: F401  (as_loss: the tests import it from here)
@@ -137,14 +138,14 @@ def require_cartpole_learning(advantages, loss) -> None:
     otherwise a :class:`Hint` with each seed's outcome.
 
     Budget measured with the reference solutions, ``train_a2c("CartPole-v1", advantages=gae_advantages,
-    loss=a2c_loss, config=A2CConfig(total_steps=100_000, stop_at=475.0), seed=s)`` for s = 0..9
+    loss=a2c_loss, loop=replace(A2C_LOOP, total_steps=100_000, stop_at=475.0), seed=s)`` for s = 0..9
     (evaluations every 5000 steps, 5 episodes): the first evaluation at 475 came at 20k, 25k, 10k, 10k,
     15k, 85k, 65k, 35k, 30k and 20k steps (median 22.5k), 2-11 s of training each on a loaded 2-core
     machine. The checks use seeds 0-2 (10k-25k) and give them 60k steps.
     """
     def train(seed):
         return train_a2c(CARTPOLE, advantages=advantages, loss=loss,
-                         config=A2CConfig(total_steps=60_000, stop_at=475.0), seed=seed, show_progress=False)
+                         loop=replace(A2C_LOOP, total_steps=60_000, stop_at=475.0), seed=seed, show_progress=False)
 
     wins, lines = majority_learns(train, seeds=(0, 1, 2))
     if wins < 2:

@@ -12,15 +12,16 @@ standardised, so they take both signs.
 from __future__ import annotations
 
 import copy
+from dataclasses import replace
 from functools import cache
 from typing import NamedTuple
 
 import torch
 
+from course.a2c import A2CAgent, A2CConfig
 from course.envs import spaces
 from course.gae import gae
-from course.onpolicy import A2CAgent, A2CConfig
-from course.ppo import PPOConfig, train_ppo
+from course.ppo import PPO_LOOP, train_ppo
 from course.rollout import EnvState, RolloutBuffer, collect, make_vector_env
 from grader.checks import Hint
 from grader.suites.common import as_loss, majority_learns  # noqa: F401  (as_loss: the tests import it from here)
@@ -125,8 +126,8 @@ def surrogate_grad(fn, rho: torch.Tensor, advantages: torch.Tensor, eps: float, 
 # --------------------------------------------------------------------------- learning runs
 
 def require_cartpole_learning(ratio, surrogate) -> None:
-    """The learning check: the course's PPO (``PPOConfig()``: RL-Zoo's CartPole settings, 8 workers x 32 steps,
-    20 epochs) with these functions must reach a mean evaluation return of 475 (5 episodes, every 5000 steps)
+    """The learning check: the course's PPO (``PPOConfig()``, ``PPO_LOOP``: RL-Zoo's CartPole settings, 8 workers x
+    32 steps, 20 epochs) with these functions must reach a mean evaluation return of 475 (5 episodes, every 5000 steps)
     within 60k steps on a majority of seeds 0-2; otherwise a :class:`Hint` with each seed's outcome.
 
     Budget measured with the reference solutions on seeds 0-9 (tests/course/test_ppo.py's docstring has the
@@ -134,7 +135,7 @@ def require_cartpole_learning(ratio, surrogate) -> None:
     at 20k, 40k and 15k. 60k steps leave a margin of 20k beyond the slowest of them."""
     def train(seed):
         return train_ppo(CARTPOLE, ratio=ratio, surrogate=surrogate,
-                         config=PPOConfig(total_steps=LEARNING_BUDGET, stop_at=475.0), seed=seed,
+                         loop=replace(PPO_LOOP, total_steps=LEARNING_BUDGET, stop_at=475.0), seed=seed,
                          show_progress=False)
 
     wins, lines = majority_learns(train, seeds=(0, 2, 1))  # the quicker two first: a pass usually needs only them

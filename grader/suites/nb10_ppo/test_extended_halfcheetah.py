@@ -1,7 +1,7 @@
 """Extended tier (``grader check --extended``; off by default): PPO learns to run on HalfCheetah-v5.
 
 Why it is not in the standard tier: PPO learns HalfCheetah slowly in steps. With notebook 10's full-mode
-settings (``course.ppo.MUJOCO``, SB3's defaults: one worker of 2048 steps, 10 epochs of 64) the reference
+settings (``course.ppo.MUJOCO`` and ``MUJOCO_LOOP``, SB3's defaults: one worker of 2048 steps, 10 epochs of 64) the reference
 is short of a random policy's return + 600 at 51k steps on every seed measured, and past it by 100k (table
 below), at about 1.3 ms of CPU per step here: minutes per seed, far beyond the 60 s of a standard check.
 
@@ -23,7 +23,7 @@ this check passing, in 13 min of wall time for the whole notebook on this 2-core
 
 from dataclasses import replace
 
-from course.ppo import MUJOCO, train_ppo
+from course.ppo import MUJOCO, MUJOCO_LOOP, train_ppo
 from grader.checks import Hint, check
 from grader.suites.common import HALFCHEETAH_RANDOM_RETURN, majority_learns
 from grader.suites.nb10_ppo.batches import HALFCHEETAH
@@ -40,10 +40,10 @@ BUDGET = 150_000  # environment steps per seed
                "evaluation episode every 10k steps) within 150,000 environment steps for a majority of 3 seeds.")
 def test_ppo_learns_halfcheetah(submission, reference):
     def train(seed):
-        config = replace(MUJOCO, total_steps=BUDGET, eval_every=10_000, eval_episodes=1,
-                         stop_at=HALFCHEETAH_RANDOM_RETURN + MARGIN)
+        loop = replace(MUJOCO_LOOP, total_steps=BUDGET, eval_every=10_000, eval_episodes=1,
+                       stop_at=HALFCHEETAH_RANDOM_RETURN + MARGIN)
         return train_ppo(HALFCHEETAH, ratio=reference.probability_ratio, surrogate=submission.clipped_surrogate_loss,
-                         config=config, seed=seed, show_progress=False)
+                         config=MUJOCO, loop=loop, seed=seed, show_progress=False)
 
     wins, lines = majority_learns(train, seeds=(0, 1, 2))
     if wins < 2:
