@@ -110,7 +110,7 @@ RUNS = {
     "a2c-pendulum": lambda: train_a2c("Pendulum-v1", advantages=s9.gae_advantages, loss=s9.a2c_loss, seed=0,
                                       **settings(A2CConfig(), A2C_LOOP, normalize_advantages=True,
                                                  total_steps=4_096, **ON),
-                                      normalize=s4.normalized_advantages, show_progress=False),
+                                      normalize=lambda a: (a - a.mean()) / (a.std() + 1e-8), show_progress=False),
     "ppo": lambda: train_ppo("CartPole-v1", ratio=s10.probability_ratio, surrogate=s10.clipped_surrogate_loss,
                              diagnostics=s10.ppo_diagnostics, seed=0, show_progress=False,
                              **settings(PPOConfig(), PPO_LOOP, total_steps=6_144, target_kl=0.02, **ON)),
