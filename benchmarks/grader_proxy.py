@@ -86,7 +86,7 @@ def main() -> None:
 def learning_runs() -> None:
     from course.dqn import DQNConfig, train_dqn
     from course.offpolicy import train_ddpg, train_td3
-    from grader.suites.nb06_ddpg.batches import PENDULUM, pendulum_loop
+    from grader.suites.continuous import PENDULUM, pendulum_loop
     from solutions import nb06_ddpg
 
     runs = {

@@ -1,5 +1,7 @@
-"""Shared by every suite: the validators (what a returned answer must be before any property of it counts)
-and the learning checks' helpers."""
+"""Shared by every suite: the validators (what a returned answer must be before any property of it counts),
+the comparison of tensors, and the learning checks' helpers. The cases several suites build (real
+continuous-control batches, networks, the Pendulum budget) are in :mod:`grader.suites.continuous`; each
+suite's own cases are in its ``cases.py``."""
 
 from __future__ import annotations
 
@@ -17,14 +19,31 @@ def as_finite(x: torch.Tensor, what: str) -> torch.Tensor:
     return x
 
 
-def as_loss(loss) -> torch.Tensor:
-    """A returned loss, validated: a scalar tensor (a mean over the batch), finite."""
+def as_loss(loss, no_grad_hint: str | None = None) -> torch.Tensor:
+    """A returned loss, validated: a scalar tensor (a mean over the batch), finite; and, when
+    ``no_grad_hint`` is given, one that requires grad (else that hint says why it must)."""
     if not isinstance(loss, torch.Tensor) or loss.dim() != 0:
         shape = tuple(loss.shape) if isinstance(loss, torch.Tensor) else type(loss).__name__
         raise Hint(f"returned {shape}; expected a scalar tensor (a mean over the batch)")
-    if not torch.isfinite(loss):
-        raise Hint("the loss is nan or inf")
+    as_finite(loss, "the loss")
+    if no_grad_hint is not None and not loss.requires_grad:
+        raise Hint(no_grad_hint)
     return loss
+
+
+def cloned(case: tuple) -> tuple:
+    """A NamedTuple of tensors (a suite's ``Case``) with every field cloned."""
+    return type(case)(*(x.clone() for x in case))
+
+
+def assert_close(actual: torch.Tensor, expected, rtol: float = 1e-5, atol: float = 1e-5) -> None:
+    """``torch.allclose`` with the shapes checked (torch.testing.assert_close imports
+    torch.distributed on its first call: seconds, on a busy machine). The suites whose values are
+    sums of many rewards (04's reward-to-go, 09's advantages) pass ``atol=1e-4``."""
+    expected = torch.as_tensor(expected, dtype=actual.dtype)
+    assert actual.shape == expected.shape, f"shape {tuple(actual.shape)}, expected {tuple(expected.shape)}"
+    if not torch.allclose(actual, expected, rtol=rtol, atol=atol):
+        raise AssertionError(f"max abs difference {(actual - expected).abs().max().item():.3g}")
 
 
 def check_follows_target(y: torch.Tensor, y_other: torch.Tensor, batch: Batch, hint: str) -> None:

@@ -1,7 +1,7 @@
 """course/ppo.py: PPO's agent of the rollout loop -- its epochs and minibatches, what it hands the student's
 functions, its schedules and early stop, and (with the reference solutions) that it learns CartPole.
 
-The learning check's budget (grader/suites/nb10_ppo/batches.py, 60k steps) was measured with::
+The learning check's budget (grader/suites/nb10_ppo/cases.py, 60k steps) was measured with::
 
     train_ppo("CartPole-v1", ratio=probability_ratio, surrogate=clipped_surrogate_loss,
               diagnostics=ppo_diagnostics, config=PPOConfig(total_steps=60_000, stop_at=475.0), seed=s)

@@ -5,7 +5,7 @@ import numpy as np
 from course.dp import value_iteration
 from course.mdp import grid_world
 from grader.checks import Hint, check
-from grader.suites.nb01_mdp.mdps import frozen_lake, seeded_random_mdps, two_state_mdp
+from grader.suites.nb01_mdp.cases import frozen_lake, seeded_random_mdps, two_state_mdp
 
 # Seed 002's labyrinth value table (gamma = 0.9), walls as NaN.
 LABYRINTH_TABLE = np.array([[43, 48, np.nan, 90, 100],

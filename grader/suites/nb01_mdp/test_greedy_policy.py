@@ -5,7 +5,7 @@ import numpy as np
 from course.dp import value_iteration
 from course.mdp import deterministic_policy, grid_world
 from grader.checks import Hint, check
-from grader.suites.nb01_mdp.mdps import (exact_policy_value, frozen_lake, labyrinth_optimal_value,
+from grader.suites.nb01_mdp.cases import (exact_policy_value, frozen_lake, labyrinth_optimal_value,
                                          seeded_random_mdps, two_state_mdp)
 
 

@@ -4,7 +4,7 @@ import numpy as np
 
 from course.mdp import deterministic_policy, grid_world, uniform_policy
 from grader.checks import Hint, check
-from grader.suites.nb01_mdp.mdps import (exact_policy_value, frozen_lake, labyrinth_optimal_value, random_policy,
+from grader.suites.nb01_mdp.cases import (exact_policy_value, frozen_lake, labyrinth_optimal_value, random_policy,
                                          seeded_random_mdps, two_state_mdp)
 
 

@@ -4,7 +4,7 @@ import numpy as np
 
 from course.tabular import Transition
 from grader.checks import check
-from grader.suites.nb02_tabular_q_learning.transitions import (as_finite_td_error, cliff_greedy_returns, random_cases,
+from grader.suites.nb02_tabular_q_learning.cases import (as_finite_td_error, cliff_greedy_returns, random_cases,
                                                                 small_table)
 
 

@@ -3,9 +3,9 @@
 import torch
 
 from grader.checks import Hint, check
-from grader.suites.nb03_dqn.batches import (TableQ, as_targets, cartpole_batch, check_bootstrap_mask, hand_batch,
+from grader.suites.nb03_dqn.cases import (TableQ, as_targets, cartpole_batch, check_bootstrap_mask, hand_batch,
                                              network_pair, show, with_random_rewards)
-from grader.suites.nb03_dqn.batches import NET_PAIRS, as_finite, check_follows_target_net, q_network
+from grader.suites.nb03_dqn.cases import NET_PAIRS, as_finite, check_follows_target_net, q_network
 
 # At s' = 1 the online network prefers action 1 (values [1, 3]), the target network action 0 ([4, 2])
 ONLINE = [[0.0, 0.0], [1.0, 3.0], [0.5, -0.5]]

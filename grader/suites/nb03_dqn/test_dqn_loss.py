@@ -3,9 +3,8 @@
 import torch
 
 from grader.checks import Hint, check
-from grader.suites.nb03_dqn.batches import (Recording, TableQ, as_loss, cartpole_batch, hand_batch,
+from grader.suites.nb03_dqn.cases import (Recording, TableQ, as_loss, cartpole_batch, hand_batch,
                                              network_pair, taken_values)
-from grader.suites.nb03_dqn.batches import as_finite
 
 # Q(0, .) = [1, 2], Q(1, .) = [0, -1]
 TABLE = [[1.0, 2.0], [0.0, -1.0]]
@@ -16,7 +15,7 @@ Y = [0.5, 2.0, 0.5]
 
 
 def _loss(submission, q_net, batch, y):
-    return as_finite(as_loss(submission.dqn_loss(q_net, batch, y)), "the loss")
+    return as_loss(submission.dqn_loss(q_net, batch, y))
 
 
 def _cartpole_case(i: int, shift: float | None = None, greedy: bool = False):

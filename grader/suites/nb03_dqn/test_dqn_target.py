@@ -6,9 +6,9 @@ import torch
 
 from course.dqn import DQNConfig, train_dqn
 from grader.checks import Hint, check
-from grader.suites.nb03_dqn.batches import (TableQ, as_targets, cartpole_batch, check_bootstrap_mask, hand_batch,
+from grader.suites.nb03_dqn.cases import (TableQ, as_targets, cartpole_batch, check_bootstrap_mask, hand_batch,
                                              network_pair, show, with_random_rewards)
-from grader.suites.nb03_dqn.batches import NET_PAIRS, as_finite, check_follows_target_net, q_network
+from grader.suites.nb03_dqn.cases import NET_PAIRS, as_finite, check_follows_target_net, q_network
 
 # Q_target(s, .) of the hand-made batch: state 1 is worth [1, 3], state 2 [2, -1]
 TABLE = [[0.0, 0.0], [1.0, 3.0], [2.0, -1.0]]

@@ -3,7 +3,7 @@
 import numpy as np
 
 from grader.checks import Hint, calls, check
-from grader.suites.nb03_dqn.batches import as_epsilon
+from grader.suites.nb03_dqn.cases import as_epsilon
 
 # (eps_start, eps_end, decay_steps): the course default, and decay lengths that do not divide the steps
 SCHEDULES = [(1.0, 0.05, 10_000), (1.0, 0.1, 7), (0.5, 0.02, 3), (0.9, 0.0, 1_000), (0.3, 0.3, 50)]

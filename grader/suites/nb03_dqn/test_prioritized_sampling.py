@@ -3,7 +3,7 @@
 import numpy as np
 
 from grader.checks import Hint, check
-from grader.suites.nb03_dqn.batches import as_probs_weights, check_prioritised, show
+from grader.suites.nb03_dqn.cases import as_probs_weights, check_prioritised, show
 
 
 def _sample(submission, td_errors, alpha, beta, **kw):

@@ -1,4 +1,4 @@
-"""Checks for notebook 04, REINFORCE (episode batches, networks and learning runs: batches.py)."""
+"""Checks for notebook 04, REINFORCE (episode batches, networks and learning runs: cases.py)."""
 
 EXERCISES = ("reward_to_go", "reinforce_loss", "normalized_advantages")
 

@@ -8,7 +8,7 @@ into the critic, and a division by a zero standard deviation.
 import torch
 
 from grader.checks import Hint, check
-from grader.suites.nb04_reinforce.batches import CARTPOLE, as_vector, real_batch
+from grader.suites.nb04_reinforce.cases import CARTPOLE, as_vector, real_batch
 
 HAND_RETURNS, HAND_BASELINE = [3.0, 5.0, 10.0, 2.0], [1.0, 1.0, 4.0, 2.0]  # A = 2, 4, 6, 0: mean 3
 

@@ -3,13 +3,13 @@
 Hand-made numbers for the sign, the mean and the detached weights; then real batches through the course's
 policies, a softmax on CartPole and a Gaussian on Pendulum (log-probabilities summed over the action's
 dimensions, a learned state-independent log-std), where the gradient the loss sends into the policy is
-compared with the REINFORCE estimator computed by hand, one sample at a time (batches.estimator_by_hand).
+compared with the REINFORCE estimator computed by hand, one sample at a time (cases.estimator_by_hand).
 """
 
 import torch
 
 from grader.checks import Hint, check
-from grader.suites.nb04_reinforce.batches import (CARTPOLE, PENDULUM, as_loss, estimator_by_hand, loss_case,
+from grader.suites.nb04_reinforce.cases import (CARTPOLE, PENDULUM, as_loss, estimator_by_hand, loss_case,
                                                   require_cartpole_learning)
 
 HAND = dict(log_probs=[-1.0, -2.0, -0.5], weights=[2.0, -1.0, 4.0])

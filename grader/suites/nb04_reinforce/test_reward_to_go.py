@@ -1,7 +1,7 @@
 """Checks for ``reward_to_go(rewards, terminated, truncated, next_values, gamma) -> returns``, every input (B,).
 
 The batches hold several episodes end to end, ending by termination and by truncation (a time limit or the
-batch's end) at different steps (batches.py). The two classic bugs -- the discounted sum that runs from one
+batch's end) at different steps (cases.py). The two classic bugs -- the discounted sum that runs from one
 episode into the next, and the `done` bug that treats a truncation as a termination -- each have their own
 public check.
 """
@@ -9,7 +9,7 @@ public check.
 import torch
 
 from grader.checks import Hint, check
-from grader.suites.nb04_reinforce.batches import (CARTPOLE, HAND_EXPECTED, HAND_GAMMA, PENDULUM, as_vector,
+from grader.suites.nb04_reinforce.cases import (CARTPOLE, HAND_EXPECTED, HAND_GAMMA, PENDULUM, as_vector,
                                                   assert_close, case_of, describe, episode_ends, hand_batch,
                                                   real_batch, require_cartpole_learning, with_terminations)
 

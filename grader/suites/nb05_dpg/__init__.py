@@ -1,4 +1,4 @@
-"""Checks for notebook 05, the deterministic policy gradient (problems and helpers: problems.py)."""
+"""Checks for notebook 05, the deterministic policy gradient (problems and helpers: cases.py)."""
 
 EXERCISES = ("dpg_gradient", "gaussian_pg_estimate")
 

@@ -1,16 +1,16 @@
 """Checks for ``dpg_gradient(actor, critic, obs) -> [gradient per actor parameter]``.
 
 On a linear-quadratic problem the answer is known in closed form: on the sigma points of the discounted
-state distribution the DPG is grad_theta J exactly (problems.lqr_case). On real Pendulum and HalfCheetah
+state distribution the DPG is grad_theta J exactly (cases.lqr_case). On real Pendulum and HalfCheetah
 states with the course's networks it is checked against finite differences of mean_i Q(s_i, mu(s_i)).
 """
 
 import torch
 
 from grader.checks import Hint, check
-from grader.suites.nb05_dpg.problems import (as_gradient, describe, directional_fd, flat, fresh, lqr_case,
+from grader.suites.nb05_dpg.cases import (as_gradient, describe, directional_fd, flat, fresh, lqr_case,
                                              lqr_fd_gradient, network_case, no_gradient_left)
-from grader.suites.nb06_ddpg.batches import CHEETAH, PENDULUM
+from grader.suites.continuous import CHEETAH, PENDULUM
 from grader.testnets import Peaked, Scaled
 
 

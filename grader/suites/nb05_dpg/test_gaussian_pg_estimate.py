@@ -11,9 +11,9 @@ expected value is known for every sigma.
 import torch
 
 from grader.checks import Hint, calls, check
-from grader.suites.nb05_dpg.problems import (as_gradient, flat, fresh, lqr_case, network_case, no_gradient_left,
+from grader.suites.nb05_dpg.cases import (as_gradient, flat, fresh, lqr_case, network_case, no_gradient_left,
                                              repeated_estimates, within_five_sigma)
-from grader.suites.nb06_ddpg.batches import CHEETAH, PENDULUM
+from grader.suites.continuous import CHEETAH, PENDULUM
 
 
 def _exact(case, sigma: float = 0.0) -> torch.Tensor:

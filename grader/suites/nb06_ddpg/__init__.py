@@ -1,4 +1,4 @@
-"""Checks for notebook 06, DDPG."""
+"""Checks for notebook 06, DDPG (batches, networks and learning runs: grader.suites.continuous)."""
 
 EXERCISES = ("ou_noise_step", "soft_update", "ddpg_critic_target", "ddpg_actor_loss")
 

@@ -6,9 +6,9 @@ import torch
 
 from course.replay import Batch
 from grader.checks import Hint, check
-from grader.suites.nb06_ddpg.batches import (CHEETAH, Recorder, action_space, actor, as_loss, assert_close, critic,
-                                             parameters, real_batch, same_values)
-from grader.suites.nb06_ddpg.batches import as_finite
+from grader.suites.common import as_loss, assert_close
+from grader.suites.continuous import (CHEETAH, Recorder, action_space, actor, critic, parameters, real_batch,
+                                     same_values)
 from grader.testnets import Peaked, Scaled
 
 
@@ -64,7 +64,7 @@ def test_value_and_actor_gradient_match_reference(submission, reference):
 def test_gradient_flows_through_the_actor(submission):
     batch, mu, q = _case(seed=2)
     calls = Recorder(mu, q)
-    loss = as_finite(as_loss(submission.ddpg_actor_loss(batch, mu, q)), "the loss")
+    loss = as_loss(submission.ddpg_actor_loss(batch, mu, q))
     if calls.inputs(mu, 0) is None:
         raise Hint("the actor was never called: the loss is about the actor's actions mu(s)")
     assert torch.equal(calls.inputs(mu, 0), batch.obs), "the actor was not applied to batch.obs"
@@ -86,7 +86,7 @@ def test_returns_the_loss_only(submission, reference):
     batch, mu, q = _case(seed=4)
     expected = reference.ddpg_actor_loss(batch, copy.deepcopy(mu), copy.deepcopy(q)).item()
     saved_mu, saved_q = parameters(mu), parameters(q)
-    loss = as_finite(as_loss(submission.ddpg_actor_loss(batch, mu, q)), "the loss")
+    loss = as_loss(submission.ddpg_actor_loss(batch, mu, q))
     assert same_values(mu, saved_mu) and same_values(q, saved_q), "parameters changed"
     assert all(p.grad is None for net in (mu, q) for p in net.parameters()), "gradients were computed"
     # returning only the loss counts only if it is the loss

@@ -7,11 +7,10 @@ import torch
 from course.offpolicy import train_ddpg
 from course.replay import Batch
 from grader.checks import Hint, check
-from grader.suites.common import majority_learns
-from grader.suites.nb06_ddpg.batches import (CHEETAH, PENDULUM, Recorder, action_space, actor, as_target, assert_close,
-                                             critic, pendulum_loop, real_batch, with_terminations)
+from grader.suites.common import as_finite, assert_close, majority_learns
+from grader.suites.continuous import (CHEETAH, PENDULUM, Recorder, action_space, actor, as_target,
+                                     check_follows_target_critic, critic, pendulum_loop, real_batch, with_terminations)
 from grader.testnets import FirstPlusThreeA, TwiceFirst
-from grader.suites.nb06_ddpg.batches import as_finite, check_follows_target_critic
 
 GAMMA = 0.99
 

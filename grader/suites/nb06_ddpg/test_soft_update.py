@@ -5,7 +5,8 @@ import copy
 import torch
 
 from grader.checks import Hint, check
-from grader.suites.nb06_ddpg.batches import BOX, actor, assert_close, critic, parameters, same_values
+from grader.suites.common import assert_close
+from grader.suites.continuous import BOX, actor, critic, parameters, same_values
 
 
 def _linear(weight, bias) -> torch.nn.Linear:

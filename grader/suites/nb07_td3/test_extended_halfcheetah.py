@@ -14,7 +14,7 @@ from course.loop import LoopConfig
 from course.offpolicy import TD3Config, train_td3
 from grader.checks import Hint, check
 from grader.suites.common import HALFCHEETAH_RANDOM_RETURN, majority_learns
-from grader.suites.nb06_ddpg.batches import CHEETAH
+from grader.suites.continuous import CHEETAH
 
 
 @check(exercise="td3_target", points=3, visibility="hidden", timeout=400, after_others=True, tier="extended",

@@ -3,7 +3,7 @@ action_low, action_high) -> y``.
 
 The per-dimension checks isolate one clip each. The smoothing-noise check uses noise scales and clips
 that differ per dimension (one scalar clip or noise_clip[0] shows) and a wide symmetric box whose
-faces a' never reaches. The action-clip check uses ``BOX`` (grader.suites.nb06_ddpg.batches): six
+faces a' never reaches. The action-clip check uses ``BOX`` (grader.suites.continuous): six
 dimensions with different, asymmetric bounds (clipping to [-1, 1], to the first dimension's bounds
 or to [-high, high] shows), an actor whose last layer is scaled up so that its actions sit on the
 box's faces, and small noise with a clip far away, so that a' = mu'(s') + noise leaves the box
@@ -19,12 +19,11 @@ import torch
 from course.offpolicy import TD3Config, train_td3
 from course.replay import Batch
 from grader.checks import Hint, check
-from grader.suites.common import majority_learns
-from grader.suites.nb06_ddpg.batches import (BOX, CHEETAH, HALF_WIDTH, PENDULUM, Recorder, action_space, actor,
-                                             as_target, assert_close, box_actions,
-                                             pendulum_loop, real_batch, twin_critic, with_terminations)
+from grader.suites.common import as_finite, assert_close, majority_learns
+from grader.suites.continuous import (BOX, CHEETAH, HALF_WIDTH, PENDULUM, Recorder, action_space, actor, as_target,
+                                     box_actions, check_follows_target_critic, pendulum_loop, real_batch, twin_critic,
+                                     with_terminations)
 from grader.testnets import FirstTwo, Twin, Weighted
-from grader.suites.nb06_ddpg.batches import as_finite, check_follows_target_critic
 
 GAMMA = 0.99
 WIDE = gym.spaces.Box(low=-np.array([3.0, 4.0, 5.0, 3.0, 4.0, 5.0], dtype=np.float32),

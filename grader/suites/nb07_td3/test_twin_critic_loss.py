@@ -6,9 +6,8 @@ import torch
 
 from course.replay import Batch
 from grader.checks import Hint, check
-from grader.suites.nb06_ddpg.batches import (CHEETAH, Recorder, as_loss, assert_close, parameters, real_batch,
-                                             same_values, twin_critic)
-from grader.suites.nb06_ddpg.batches import as_finite
+from grader.suites.common import as_loss, assert_close
+from grader.suites.continuous import CHEETAH, Recorder, parameters, real_batch, same_values, twin_critic
 from grader.testnets import Fixed, FixedTwin
 
 
@@ -89,7 +88,7 @@ def test_stored_transitions_and_no_side_effects(submission, reference):
     expected = reference.twin_critic_loss(copy.deepcopy(critic), batch, y.clone()).item()
     calls = Recorder(critic.q1, critic.q2)
     saved, y_saved = parameters(critic), y.clone()
-    loss = as_finite(as_loss(submission.twin_critic_loss(critic, batch, y)), "the loss")
+    loss = as_loss(submission.twin_critic_loss(critic, batch, y))
     for q in (critic.q1, critic.q2):
         obs, action = calls.inputs(q, 0), calls.inputs(q, 1)
         if obs is None:

@@ -1,4 +1,4 @@
-"""Checks for notebook 08, SAC (batches, networks and learning runs: cases.py; transitions: nb06_ddpg.batches)."""
+"""Checks for notebook 08, SAC (policies and learning runs: cases.py; transitions and networks: grader.suites.continuous)."""
 
 EXERCISES = ("squashed_gaussian_sample", "soft_target", "sac_actor_loss", "temperature_loss")
 

@@ -1,6 +1,6 @@
 """Networks, policy samples and learning runs for the notebook 08 (SAC) checks (public: ships with the checks).
 
-Transitions are notebook 06's (:mod:`grader.suites.nb06_ddpg.batches`): real Pendulum-v1 and HalfCheetah-v5
+Transitions are notebook 06's (:mod:`grader.suites.continuous`): real Pendulum-v1 and HalfCheetah-v5
 random-action episodes with short time limits (truncated rows in every batch), ``terminated`` rows set by
 hand, and :data:`BOX`, six action dimensions with different asymmetric bounds. The policy is the course's
 :class:`course.sac.SquashedGaussianActor`, seeded; ``policy_case`` gives its (mean, log_std) on a batch's
@@ -19,11 +19,10 @@ import gymnasium as gym
 import torch
 from torch import distributions as D
 
-from course.loop import LoopConfig
 from course.sac import SACConfig, SquashedGaussianActor, train_sac
 from grader.checks import Hint
 from grader.suites.common import majority_learns
-from grader.suites.nb06_ddpg.batches import HIDDEN
+from grader.suites.continuous import HIDDEN, pendulum_loop
 
 
 class PolicyCase(NamedTuple):
@@ -98,18 +97,6 @@ def grad_of(t: torch.Tensor) -> torch.Tensor:
 
 
 # --------------------------------------------------------------------------- learning runs
-
-def pendulum_loop(total_steps: int) -> LoopConfig:
-    """The SAC learning check's budget on Pendulum: the loop's defaults, stopping at -250.
-
-    Measured with the reference solutions, ``train_sac("Pendulum-v1", ..., config=SACConfig(),
-    loop=pendulum_loop(12_000), seed=s)`` for s = 0..9 (evaluations every 500 steps, 5 episodes): the first
-    evaluation at -250 came at 3000, 4500, 3000, 3000, 3500, 3500, 3500, 3000, 3000 and 3500 steps (median
-    3250), 11.5-20 s of CPU each (evaluations included) on a 2-core machine at load 8-13. The check uses
-    seeds 0-2 (3000-4500) and gives them 8000 steps.
-    """
-    return LoopConfig(total_steps=total_steps, stop_at=-250.0, eval_every=500, eval_episodes=5)
-
 
 def require_pendulum_learning(reference, total_steps: int, **functions) -> None:
     """The course's SAC with the reference functions, ``functions`` replacing some of them, must reach a

@@ -10,7 +10,8 @@ import copy
 import torch
 
 from grader.checks import Hint, check
-from grader.suites.nb06_ddpg.batches import CHEETAH, PENDULUM, action_space, assert_close, real_batch, twin_critic
+from grader.suites.common import assert_close
+from grader.suites.continuous import CHEETAH, PENDULUM, action_space, real_batch, twin_critic
 from grader.suites.nb08_sac.cases import grad_of, policy_case, sac_actor, scalar
 from course.replay import Batch
 from grader.testnets import Twin

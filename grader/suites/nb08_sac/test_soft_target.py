@@ -13,10 +13,9 @@ from course.loop import LoopConfig
 from course.replay import Batch
 from course.sac import SACConfig, train_sac
 from grader.checks import Hint, check
-from grader.suites.common import HALFCHEETAH_RANDOM_RETURN, majority_learns
-from grader.suites.nb06_ddpg.batches import (CHEETAH, PENDULUM, Recorder, action_space, as_finite, as_target,
-                                             assert_close, check_follows_target_critic,
-                                             real_batch, twin_critic, with_terminations)
+from grader.suites.common import HALFCHEETAH_RANDOM_RETURN, as_finite, assert_close, majority_learns
+from grader.suites.continuous import (CHEETAH, PENDULUM, Recorder, action_space, as_target,
+                                     check_follows_target_critic, real_batch, twin_critic, with_terminations)
 from grader.suites.nb08_sac.cases import policy_case, require_pendulum_learning, squash_reference
 from grader.testnets import Twin
 

@@ -12,7 +12,8 @@ import math
 import torch
 
 from grader.checks import Hint, check
-from grader.suites.nb06_ddpg.batches import BOX, CHEETAH, PENDULUM, action_space, assert_close, real_batch
+from grader.suites.common import assert_close
+from grader.suites.continuous import BOX, CHEETAH, PENDULUM, action_space, real_batch
 from grader.suites.nb08_sac.cases import PolicyCase, as_sample, policy_case, squash_reference
 
 HAND = PolicyCase(mean=torch.tensor([[0.0, 0.0], [1.0, -0.5]]),

@@ -10,7 +10,7 @@ import math
 import torch
 
 from grader.checks import Hint, check
-from grader.suites.nb06_ddpg.batches import CHEETAH, action_space, real_batch
+from grader.suites.continuous import CHEETAH, action_space, real_batch
 from grader.suites.nb08_sac.cases import grad_of, policy_case, scalar, squash_reference
 
 

@@ -1,4 +1,4 @@
-"""Checks for notebook 09, A2C and GAE (rollouts and networks: rollouts.py)."""
+"""Checks for notebook 09, A2C and GAE (rollouts and networks: cases.py)."""
 
 EXERCISES = ("n_step_advantages", "gae_advantages", "a2c_loss")
 

@@ -1,7 +1,7 @@
 """Checks for ``a2c_loss(log_probs, values, entropy, advantages, returns, value_coef, entropy_coef) -> loss``.
 
 Real inputs come from the course's actor-critic networks on real CartPole and Pendulum rollouts, as the
-agent passes them (rollouts.loss_inputs); the gradients the loss sends into the networks are compared
+agent passes them (cases.loss_inputs); the gradients the loss sends into the networks are compared
 with the reference's.
 """
 
@@ -10,7 +10,7 @@ import copy
 import torch
 
 from grader.checks import Hint, check
-from grader.suites.nb09_a2c_gae.rollouts import (CARTPOLE, PENDULUM, actor_critic, as_loss, loss_case, loss_inputs,
+from grader.suites.nb09_a2c_gae.cases import (CARTPOLE, PENDULUM, actor_critic, as_loss, loss_case, loss_inputs,
                                                  require_cartpole_learning)
 
 HAND = dict(log_probs=[-1.0, -2.0], values=[1.0, 3.0], entropy=[0.5, 0.7], advantages=[2.0, -1.0],

@@ -2,14 +2,14 @@
 (advantages, returns)``, every input (T, N).
 
 The rollouts have terminations and truncations at different steps in different columns
-(rollouts.py). The `done` bug (truncation treated as termination) and the bug that carries the sum
+(cases.py). The `done` bug (truncation treated as termination) and the bug that carries the sum
 across an episode boundary each have their own check, each changing one flag on one step.
 """
 
 import torch
 
 from grader.checks import Hint, check
-from grader.suites.nb09_a2c_gae.rollouts import (CARTPOLE, PENDULUM, as_grid, as_pair, assert_close, describe,
+from grader.suites.nb09_a2c_gae.cases import (CARTPOLE, PENDULUM, as_grid, as_pair, assert_close, describe,
                                                  episode_ends, hand_rollout, real_rollout,
                                                  require_cartpole_learning, with_terminations)
 

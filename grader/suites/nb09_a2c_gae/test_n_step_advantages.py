@@ -4,7 +4,7 @@ advantages``, every input (T, N)."""
 import torch
 
 from grader.checks import Hint, check
-from grader.suites.nb09_a2c_gae.rollouts import (CARTPOLE, as_grid, assert_close, describe, episode_ends,
+from grader.suites.nb09_a2c_gae.cases import (CARTPOLE, as_grid, assert_close, describe, episode_ends,
                                                  hand_rollout, real_rollout)
 
 

@@ -2,7 +2,7 @@
 
 The gradient the loss sends into rho is what the checks read most: where the clipped objective is flat it
 must be exactly 0, and elsewhere exactly that of -mean(rho * A). Real ratios and advantages of both signs come
-from rollouts of CartPole, Pendulum and HalfCheetah (batches.policy_pair).
+from rollouts of CartPole, Pendulum and HalfCheetah (cases.policy_pair).
 """
 
 import math
@@ -10,7 +10,7 @@ import math
 import torch
 
 from grader.checks import Hint, check
-from grader.suites.nb10_ppo.batches import (CARTPOLE, EPS, HALFCHEETAH, PENDULUM, policy_pair, regions,
+from grader.suites.nb10_ppo.cases import (CARTPOLE, EPS, HALFCHEETAH, PENDULUM, policy_pair, regions,
                                             require_cartpole_learning, surrogate_grad)
 
 HAND_RHO = [0.5, 1.1, 1.5, 0.5, 1.1, 1.5]

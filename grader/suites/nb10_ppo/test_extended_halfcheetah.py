@@ -26,7 +26,7 @@ from dataclasses import replace
 from course.ppo import MUJOCO, train_ppo
 from grader.checks import Hint, check
 from grader.suites.common import HALFCHEETAH_RANDOM_RETURN, majority_learns
-from grader.suites.nb10_ppo.batches import HALFCHEETAH
+from grader.suites.nb10_ppo.cases import HALFCHEETAH
 
 MARGIN = 600.0  # over a random policy's return, as the TD3 and SAC extended checks ask
 BUDGET = 150_000  # environment steps per seed

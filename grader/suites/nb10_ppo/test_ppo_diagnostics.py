@@ -5,7 +5,7 @@ import math
 import torch
 
 from grader.checks import Hint, check
-from grader.suites.nb10_ppo.batches import CARTPOLE, EPS, PENDULUM, as_diagnostics, policy_pair
+from grader.suites.nb10_ppo.cases import CARTPOLE, EPS, PENDULUM, as_diagnostics, policy_pair
 
 HAND_RHO = [2.0, 1.0, 0.5, 1.1, 1.21]
 HAND_KL = sum((r - 1) - math.log(r) for r in HAND_RHO) / len(HAND_RHO)  # 0.104814...

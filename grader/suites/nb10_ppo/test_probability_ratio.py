@@ -10,7 +10,7 @@ import math
 import torch
 
 from grader.checks import Hint, check
-from grader.suites.nb10_ppo.batches import CARTPOLE, HALFCHEETAH, PENDULUM, as_vector, policy_pair
+from grader.suites.nb10_ppo.cases import CARTPOLE, HALFCHEETAH, PENDULUM, as_vector, policy_pair
 
 HAND_NEW = [math.log(0.5), math.log(0.1), math.log(0.9)]
 HAND_OLD = [math.log(0.25), math.log(0.2), math.log(0.9)]

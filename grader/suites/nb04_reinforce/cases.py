@@ -11,7 +11,7 @@ flat batch. Pendulum never terminates: its batches get terminations set by hand.
 
 from __future__ import annotations
 
-from functools import cache
+from functools import cache, partial
 from typing import NamedTuple
 
 import torch
@@ -20,7 +20,8 @@ from course.envs import spaces
 from course.reinforce import EpisodeBatch, ReinforceAgent, ReinforceConfig, episode_batch, train_reinforce
 from course.rollout import EnvState, Rollout, RolloutBuffer, collect, make_vector_env
 from grader.checks import Hint
-from grader.suites.common import as_loss, majority_learns  # noqa: F401  (as_loss: the tests import it from here)
+from grader.suites import common
+from grader.suites.common import as_loss, cloned, majority_learns  # noqa: F401  (as_loss: the tests import it from here)
 
 CARTPOLE, PENDULUM = "CartPole-v1", "Pendulum-v1"
 TIME_LIMIT = {CARTPOLE: 23, PENDULUM: 15}  # short: truncations inside every batch
@@ -35,7 +36,7 @@ class Case(NamedTuple):
     next_values: torch.Tensor
 
     def clone(self) -> Case:
-        return Case(*(x.clone() for x in self))
+        return cloned(self)
 
 
 def hand_batch() -> Case:
@@ -110,10 +111,8 @@ def as_vector(x, n: int, what: str) -> torch.Tensor:
     return x
 
 
-def assert_close(actual: torch.Tensor, expected, rtol: float = 1e-5, atol: float = 1e-4) -> None:
-    expected = torch.as_tensor(expected, dtype=actual.dtype)
-    if not torch.allclose(actual, expected, rtol=rtol, atol=atol):
-        raise AssertionError(f"max abs difference {(actual - expected).abs().max().item():.3g}")
+# Sums of many rewards: an absolute tolerance of 1e-4 (float32 rounding), the shared default otherwise.
+assert_close = partial(common.assert_close, atol=1e-4)
 
 
 def describe(actual: torch.Tensor, expected: torch.Tensor) -> str:

@@ -11,7 +11,7 @@ terminations set by hand (:func:`with_terminations`), as the DDPG checks do.
 
 from __future__ import annotations
 
-from functools import cache
+from functools import cache, partial
 from typing import NamedTuple
 
 import numpy as np
@@ -21,7 +21,8 @@ from course.envs import spaces
 from course.onpolicy import A2CAgent, A2CConfig, train_a2c
 from course.rollout import EnvState, Rollout, RolloutBuffer, collect, make_vector_env
 from grader.checks import Hint
-from grader.suites.common import as_loss, majority_learns  # noqa: F401  (as_loss: the tests import it from here)
+from grader.suites import common
+from grader.suites.common import as_loss, cloned, majority_learns  # noqa: F401  (as_loss: the tests import it from here)
 
 CARTPOLE, PENDULUM = "CartPole-v1", "Pendulum-v1"
 TIME_LIMIT = {CARTPOLE: 23, PENDULUM: 15}  # short: truncations inside every rollout
@@ -37,7 +38,7 @@ class Case(NamedTuple):
     truncated: torch.Tensor
 
     def clone(self) -> Case:
-        return Case(*(x.clone() for x in self))
+        return cloned(self)
 
 
 def hand_rollout() -> Case:
@@ -113,11 +114,8 @@ def as_pair(out, case: Case) -> tuple[torch.Tensor, torch.Tensor]:
     return as_grid(out[0], case, "advantages"), as_grid(out[1], case, "returns")
 
 
-def assert_close(actual: torch.Tensor, expected, rtol: float = 1e-5, atol: float = 1e-4) -> None:
-    expected = torch.as_tensor(expected, dtype=actual.dtype)
-    assert actual.shape == expected.shape, f"shape {tuple(actual.shape)}, expected {tuple(expected.shape)}"
-    if not torch.allclose(actual, expected, rtol=rtol, atol=atol):
-        raise AssertionError(f"max abs difference {(actual - expected).abs().max().item():.3g}")
+# Sums of many rewards: an absolute tolerance of 1e-4 (float32 rounding), the shared default otherwise.
+assert_close = partial(common.assert_close, atol=1e-4)
 
 
 def describe(actual: torch.Tensor, expected: torch.Tensor) -> str:

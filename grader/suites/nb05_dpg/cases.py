@@ -18,7 +18,7 @@ import torch
 
 from course.lqr import LQR, exact_critic, linear_actor, random_lqr, sigma_points
 from grader.checks import Hint
-from grader.suites.nb06_ddpg.batches import action_space, actor, critic, real_batch
+from grader.suites.continuous import action_space, actor, critic, real_batch
 
 
 class Case(NamedTuple):

@@ -24,6 +24,7 @@ from course.envs import make_env
 from course.networks import QNetwork
 from course.replay import Batch, ReplayBuffer
 from grader.checks import Hint
+from grader.suites import common
 from grader.suites.common import as_finite, check_follows_target  # noqa: F401 -- as_finite re-exported
 from grader.testnets import Recording, TableQ  # noqa: F401 -- re-exported for the checks
 
@@ -152,17 +153,10 @@ def as_targets(y, n: int) -> torch.Tensor:
 
 
 def as_loss(loss) -> torch.Tensor:
-    """The loss a submission returned, validated: a scalar tensor that carries a gradient."""
-    if not isinstance(loss, torch.Tensor):
-        raise Hint(f"returned {type(loss).__name__}; expected a scalar torch tensor (not a float: "
-                   f"a float cannot be back-propagated)")
-    if loss.ndim != 0:
-        raise Hint(f"returned shape {tuple(loss.shape)}; expected a scalar: average the per-transition "
-                   f"losses over the batch")
-    if not loss.requires_grad:
-        raise Hint("the loss does not require grad, so no gradient can reach q_net: compute Q(s, a) "
-                   "outside torch.no_grad() and do not detach it")
-    return loss
+    """The loss a submission returned, validated (:func:`grader.suites.common.as_loss`): a finite scalar
+    tensor that carries a gradient."""
+    return common.as_loss(loss, no_grad_hint="the loss does not require grad, so no gradient can reach q_net: "
+                                             "compute Q(s, a) outside torch.no_grad() and do not detach it")
 
 
 def as_probs_weights(out, n: int) -> tuple[np.ndarray, np.ndarray]:

@@ -1,5 +1,6 @@
-"""Real transitions, networks and learning runs for the DDPG (06) and TD3 (07) checks
-(public: ships with the checks).
+"""The continuous-control cases that several suites share -- the DPG (05), DDPG (06), TD3 (07) and
+SAC (08) checks: real transitions, networks, what a function fed to them, the targets' validator and
+the Pendulum budget of the learning checks (public: ships with the checks).
 
 Batches come from real Pendulum-v1 (3-dim observations, one torque in [-2, 2])
 and HalfCheetah-v5 (17-dim float64 observations, six joint torques) episodes,
@@ -29,7 +30,7 @@ from course.networks import Actor, Critic, TwinCritic
 from course.loop import LoopConfig
 from course.replay import Batch, ReplayBuffer
 from grader.checks import Hint
-from grader.suites.common import as_finite, check_follows_target  # noqa: F401 -- as_finite re-exported
+from grader.suites.common import check_follows_target
 
 PENDULUM, CHEETAH = "Pendulum-v1", "HalfCheetah-v5"
 EPISODE_STEPS = {PENDULUM: 20, CHEETAH: 25}  # short time limits: every batch has truncated rows
@@ -161,29 +162,18 @@ def check_follows_target_critic(y: torch.Tensor, y_other: torch.Tensor, batch: B
                    "networks' value at (s', a') on every transition that did not terminate")
 
 
-def assert_close(actual: torch.Tensor, expected, rtol: float = 1e-5, atol: float = 1e-5) -> None:
-    """``torch.allclose`` with the shapes checked (torch.testing.assert_close imports
-    torch.distributed on its first call: seconds, on a busy machine)."""
-    expected = torch.as_tensor(expected, dtype=actual.dtype)
-    assert actual.shape == expected.shape, f"shape {tuple(actual.shape)}, expected {tuple(expected.shape)}"
-    if not torch.allclose(actual, expected, rtol=rtol, atol=atol):
-        raise AssertionError(f"max abs difference {(actual - expected).abs().max().item():.3g}")
-
-
-def as_loss(loss) -> torch.Tensor:
-    if not isinstance(loss, torch.Tensor) or loss.dim() != 0:
-        shape = tuple(loss.shape) if isinstance(loss, torch.Tensor) else type(loss).__name__
-        raise Hint(f"returned {shape}; expected a scalar tensor (a mean over the batch)")
-    return loss
-
-
 # --------------------------------------------------------------------------- learning runs
 
 def pendulum_loop(total_steps: int) -> LoopConfig:
-    """The learning checks' budget on Pendulum: the course's defaults, stopping at -250.
+    """The learning checks' budget on Pendulum: the loop's defaults, stopping at -250.
 
     Measured with the reference solutions (``.venv/bin/python`` on this repository, evaluations every
     500 steps): DDPG reaches -250 at 2000-3500 steps on seeds 0-9, TD3 at 2500-5000 (median 3000),
     about 2 ms per step here. The checks give DDPG 5000 steps and TD3 6000, and use seeds 0-2.
+
+    SAC, ``train_sac("Pendulum-v1", ..., config=SACConfig(), loop=pendulum_loop(12_000), seed=s)`` for
+    s = 0..9 (5 evaluation episodes): the first evaluation at -250 came at 3000, 4500, 3000, 3000, 3500,
+    3500, 3500, 3000, 3000 and 3500 steps (median 3250), 11.5-20 s of CPU each (evaluations included)
+    on a 2-core machine at load 8-13. Its check uses seeds 0-2 (3000-4500) and gives them 8000 steps.
     """
     return LoopConfig(total_steps=total_steps, stop_at=-250.0, eval_every=500, eval_episodes=5)
