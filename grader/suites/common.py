@@ -31,6 +31,29 @@ def as_loss(loss, no_grad_hint: str | None = None) -> torch.Tensor:
     return loss
 
 
+def check_float32(x, what: str) -> None:
+    """The dtype rule, the same in every suite: where a docstring specifies a float32 tensor, a float64
+    tensor (or a Python float, a NumPy array) is a failed check of its own -- the value checks convert
+    and compare it, so one wrong dtype costs that check and nothing else."""
+    if not isinstance(x, torch.Tensor):
+        raise Hint(f"{what}: returned {type(x).__name__}; the docstring asks for a float32 torch tensor (a Python "
+                   "float or a NumPy array is not one: build the result with torch operations)")
+    if x.dtype != torch.float32:
+        raise Hint(f"{what}: dtype {x.dtype}; the docstring asks for float32, the dtype of the inputs (a float64 "
+                   "tensor comes from a NumPy array, torch.tensor(list of floats, dtype=torch.float64) or a "
+                   "float64 constant in the computation: keep it in float32, or end with .float())")
+
+
+def check_no_graph(x, what: str, why: str) -> None:
+    """``x``, a returned tensor (or several) computed from inputs that require grad, must carry no gradient
+    history: what it holds are fixed numbers (``why`` says for what)."""
+    for y in (x if isinstance(x, (tuple, list)) else (x,)):
+        if isinstance(y, torch.Tensor) and y.requires_grad:
+            raise Hint(f"{what} requires grad: its inputs came with requires_grad=True, as they do in training, and "
+                       f"your result kept their graph. {why} (compute it under torch.no_grad(), or detach "
+                       "the inputs you use)")
+
+
 def cloned(case: tuple) -> tuple:
     """A NamedTuple of tensors (a suite's ``Case``) with every field cloned."""
     return type(case)(*(x.clone() for x in case))

@@ -143,15 +143,16 @@ class Recorder:
 # --------------------------------------------------------------------------- results
 
 def as_target(y, batch: Batch) -> torch.Tensor:
-    """A returned target must be a (B,) float32 tensor; otherwise a Hint says what it is."""
+    """A returned target must be a (B,) float tensor (returned as float32); otherwise a Hint says what it is.
+    (A float64 target passes here: the float32 the docstring asks for is a check of its own, test_float32.)"""
     if not isinstance(y, torch.Tensor):
         raise Hint(f"returned {type(y).__name__}; expected a torch.Tensor of shape (B,)")
     if y.shape != batch.reward.shape:
         raise Hint(f"returned a tensor of shape {tuple(y.shape)}; expected (B,) = {tuple(batch.reward.shape)}, "
                    "one target per transition (a (B, 1) critic output broadcast against (B,) rewards gives (B, B))")
-    if y.dtype != torch.float32:
+    if not y.dtype.is_floating_point:
         raise Hint(f"returned dtype {y.dtype}; expected torch.float32, like the batch")
-    return y
+    return y.float()
 
 
 def check_follows_target_critic(y: torch.Tensor, y_other: torch.Tensor, batch: Batch) -> None:

@@ -299,3 +299,24 @@ CORRECT = [
             return P, w / np.power(N * P.min(), -beta)
         """),
 ]
+
+# -------------------------------------------------- the float32 rule (a check of its own; the values still count)
+DETAILS = {"the target in float64"}
+BUGS += [
+    ("dqn_target", "the target in float64", """
+        def dqn_target(target_net, batch, gamma):
+            with torch.no_grad():
+                next_value = target_net(batch.next_obs).max(dim=1).values.double()
+                return batch.reward.double() + gamma * (1 - batch.terminated.double()) * next_value
+        """, {"test_float32"}),
+]
+CORRECT += [
+    ("dqn_target", """
+        def dqn_target(target_net, batch, gamma):
+            # computed in float64, handed back in the batch's dtype
+            with torch.no_grad():
+                q_next = target_net(batch.next_obs).double().max(dim=1).values
+                y = batch.reward.double() + gamma * (1.0 - batch.terminated.double()) * q_next
+            return y.to(batch.reward.dtype)
+        """),
+]

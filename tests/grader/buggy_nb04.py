@@ -175,3 +175,38 @@ CORRECT = [
                 return (a - a.mean()) / (a.std(unbiased=False) + eps)
         """),
 ]
+
+# -------------------------------------------------- gradient flow whatever the inputs arrive with; the float32 rule
+DETAILS |= {"reward_to_go in float64 (a float64 accumulator)", "normalized_advantages in float64"}
+BUGS += [
+    ("reward_to_go", "reward_to_go in float64 (a float64 accumulator)",
+     _rtg().replace("torch.tensor(returns, dtype=torch.float32)", "torch.tensor(returns, dtype=torch.float64)"),
+     {"test_float32"}),
+    ("normalized_advantages", "only the baseline detached: returns that carry a gradient pass it on",
+     _adv(advantages="returns - baseline.detach()"), {"test_no_gradient_into_the_baseline"}),
+    ("normalized_advantages", "normalized_advantages in float64", _adv(advantages="(returns - baseline).detach().double()"),
+     {"test_float32"}),
+]
+CORRECT += [
+    ("reward_to_go", """
+        def reward_to_go(rewards, terminated, truncated, next_values, gamma):
+            # NumPy in float64, cast back to float32 at the end
+            r, d, c, v = (x.detach().cpu().numpy().astype(np.float64) for x in (rewards, terminated, truncated, next_values))
+            out = np.zeros_like(r)
+            running = 0.0
+            for t in range(len(r) - 1, -1, -1):
+                if d[t]:
+                    running = 0.0
+                elif c[t]:
+                    running = v[t]
+                running = r[t] + gamma * running
+                out[t] = running
+            return torch.from_numpy(out).float()
+        """),
+    ("normalized_advantages", """
+        def normalized_advantages(returns, baseline, eps=1e-8):
+            with torch.no_grad():  # Spinning Up-like: everything under no_grad, then standardise
+                adv = returns - baseline
+                return (adv - adv.mean()) / (adv.std() + eps)
+        """),
+]

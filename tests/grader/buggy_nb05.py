@@ -154,3 +154,43 @@ CORRECT = [
             return [g.detach() for g in grads]
         """),
 ]
+
+# -------------------------------------------------- the estimator asked for; gradients that keep a graph
+BUGS += [
+    ("gaussian_pg_estimate", "the pathwise (reparameterisation) gradient of Q(s, mu + sigma eps), not the score function", """
+        def gaussian_pg_estimate(actor, critic, obs, sigma, n_actions, generator):
+            params = list(actor.parameters())
+            mean = actor(obs)
+            B, m = mean.shape
+            eps = torch.randn(B, n_actions, m, generator=generator, dtype=mean.dtype)
+            actions = (mean[:, None, :] + sigma * eps).reshape(B * n_actions, m)
+            q = critic(obs.repeat_interleave(n_actions, dim=0), actions)
+            return [g.detach() for g in torch.autograd.grad(q.mean(), params)]
+        """, {"test_score_function_spread"}),
+    ("dpg_gradient", "the gradient returned with its graph (create_graph=True, no detach)", """
+        def dpg_gradient(actor, critic, obs):
+            params = list(actor.parameters())
+            return list(torch.autograd.grad(critic(obs, actor(obs)).mean(), params, create_graph=True))
+        """, {"test_returns_no_graph"}),
+    ("gaussian_pg_estimate", "the estimate returned with its graph (create_graph=True, no detach)",
+     _gauss().replace("grads = torch.autograd.grad((q * log_prob).mean(), params)",
+                      "grads = torch.autograd.grad((q * log_prob).mean(), params, create_graph=True)")
+             .replace("return [g.detach() for g in grads]", "return list(grads)"),
+     {"test_returns_no_graph"}),
+]
+CORRECT += [
+    ("gaussian_pg_estimate", """
+        def gaussian_pg_estimate(actor, critic, obs, sigma, n_actions, generator):
+            # the score's closed form, (a - mu) / sigma^2 = eps / sigma, as fixed weights on mu: states expanded
+            # to match the action samples state by state
+            mean = actor(obs)
+            B, m = mean.shape
+            eps = torch.randn(B, n_actions, m, generator=generator, dtype=mean.dtype)
+            with torch.no_grad():
+                a = mean[:, None, :] + sigma * eps
+                s = obs[:, None, :].expand(B, n_actions, obs.shape[1]).reshape(B * n_actions, -1)
+                q = critic(s, a.reshape(B * n_actions, m)).view(B, n_actions)
+                w = (q[..., None] * eps / sigma).mean(1)
+            return [g.detach() for g in torch.autograd.grad((w * mean).sum() / B, list(actor.parameters()))]
+        """),
+]

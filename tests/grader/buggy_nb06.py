@@ -225,3 +225,14 @@ CORRECT = [
             return -(q.sum() / q.numel())
         """),
 ]
+
+# -------------------------------------------------- the float32 rule (a check of its own; the values still count)
+DETAILS |= {"the target in float64 (a NumPy gamma array)"}
+BUGS += [
+    ("ddpg_critic_target", "the target in float64 (a NumPy gamma array)", """
+        def ddpg_critic_target(batch, target_actor, target_critic, gamma):
+            with torch.no_grad():
+                q = target_critic(batch.next_obs, target_actor(batch.next_obs))
+                return batch.reward + torch.from_numpy(np.full(len(q), gamma)) * (1 - batch.terminated) * q
+        """, {"test_float32"}),
+]

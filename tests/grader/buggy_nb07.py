@@ -195,3 +195,9 @@ CORRECT = [
             return not n_critic_updates % policy_delay
         """),
 ]
+
+# -------------------------------------------------- the float32 rule (a check of its own; the values still count)
+DETAILS = {"the target in float64"}
+BUGS += [
+    ("td3_target", "the target in float64", _td3_target(q="torch.min(q1, q2).double()"), {"test_float32"}),
+]

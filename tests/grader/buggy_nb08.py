@@ -234,3 +234,10 @@ def temperature_loss(log_alpha, log_prob, target_entropy):
     return log_alpha * (entropy - target_entropy)
 """),
 ]
+
+# -------------------------------------------------- the float32 rule (a check of its own; the values still count)
+DETAILS = {"the soft target in float64"}
+BUGS += [
+    ("soft_target", "the soft target in float64", _target(soft="(torch.min(q1, q2) - alpha * next_log_prob).double()"),
+     {"test_float32"}),
+]

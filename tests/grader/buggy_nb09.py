@@ -174,3 +174,35 @@ CORRECT = [
             return -(a * log_probs).mean() + value_coef * F.mse_loss(values, r) - entropy_coef * entropy.mean()
         """),
 ]
+
+# -------------------------------------------------- gradient flow whatever the inputs arrive with; the float32 rule
+DETAILS = {"gae_advantages in float64 (NumPy accumulators)", "n_step_advantages in float64"}
+BUGS += [
+    ("n_step_advantages", "values detached, next_values not: the bootstrap carries the critic's gradient",
+     _n_step().replace("rewards, values, next_values = rewards.detach(), values.detach(), next_values.detach()",
+                       "rewards, values = rewards.detach(), values.detach()"),
+     {"test_one_step_is_the_td_error"}),
+    ("gae_advantages", "values detached, next_values not (no torch.no_grad)",
+     _gae(no_grad=False, next_v="next_values").replace("deltas = rewards", "values = values.detach()\n    deltas = rewards"),
+     {"test_no_gradient"}),
+    ("gae_advantages", "gae_advantages in float64 (NumPy accumulators)",
+     _gae().replace("return advantages, advantages + values", "return advantages.double(), (advantages + values).double()"),
+     {"test_float32"}),
+    ("n_step_advantages", "n_step_advantages in float64", _n_step().replace("return advantages", "return advantages.double()"),
+     {"test_float32"}),
+]
+CORRECT += [
+    ("gae_advantages", """
+        def gae_advantages(rewards, values, next_values, terminated, truncated, gamma, lam):
+            # float64 accumulators, cast back to float32; every input detached (SB3 computes in NumPy)
+            r, v, nv = (x.detach().double() for x in (rewards, values, next_values))
+            term, trunc = terminated.double(), truncated.double()
+            adv = torch.zeros_like(r)
+            last = torch.zeros_like(r[0])
+            for t in range(r.shape[0] - 1, -1, -1):
+                delta = r[t] + gamma * (1 - term[t]) * nv[t] - v[t]
+                last = delta + gamma * lam * (1 - term[t]) * (1 - trunc[t]) * last
+                adv[t] = last
+            return adv.float(), (adv + v).float()
+        """),
+]

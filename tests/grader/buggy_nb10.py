@@ -141,3 +141,50 @@ CORRECT = [
             return kl, outside.double().mean().float()
         """),
 ]
+
+# -------------------------------------------------- diagnostics without a graph; the float32 rule; named surrogate mistakes
+DETAILS |= {"the ratio in float64", "diagnostics as Python floats (.item())"}
+BUGS += [
+    ("probability_ratio", "the ratio in float64", _ratio("torch.exp(new_log_probs.double() - old_log_probs.detach().double())"),
+     {"test_float32"}),
+    ("ppo_diagnostics", "diagnostics computed with the policy's graph (no torch.no_grad, no detach)", """
+        def ppo_diagnostics(new_log_probs, old_log_probs, clip_eps):
+            log_rho = new_log_probs - old_log_probs
+            rho = torch.exp(log_rho)
+            return ((rho - 1.0) - log_rho).mean(), ((rho - 1.0).abs() > clip_eps).float().mean()
+        """, {"test_no_graph"}),
+    ("ppo_diagnostics", "diagnostics as Python floats (.item())",
+     _diagnostics(kl="((rho - 1.0) - log_rho).mean().item()", frac="((rho - 1.0).abs() > clip_eps).float().mean().item()"),
+     {"test_float32"}),
+    ("clipped_surrogate_loss", "the log-ratio clipped to [-eps, eps]",
+     _surrogate(clipped="torch.exp(torch.clamp(torch.log(rho), -clip_eps, clip_eps)) * advantages"),
+     {"test_hand_computed", "test_matches_reference_on_cartpole"}),
+    ("clipped_surrogate_loss", "a one-sided clip (upper bound only)",
+     _surrogate(clipped="torch.clamp(rho, max=1.0 + clip_eps) * advantages"),
+     {"test_hand_computed", "test_gradient_zero_only_where_clip_binds"}),
+    ("clipped_surrogate_loss", "the min taken after the mean",
+     _surrogate(combine="-torch.min(unclipped.mean(), clipped.mean())"), {"test_hand_computed"}),
+]
+# What the feedback must say about these (test_buggy_answers.py: test_feedback_names_the_mistake).
+MUST_SAY = {
+    "the log-ratio clipped to [-eps, eps]": "the log-ratio clipped to [-eps, eps]",
+    "a one-sided clip (upper bound only)": "a one-sided clip",
+    "the min taken after the mean": "the min taken after the mean",
+    "diagnostics computed with the policy's graph (no torch.no_grad, no detach)": "requires grad",
+}
+CORRECT += [
+    ("ppo_diagnostics", """
+        def ppo_diagnostics(new_log_probs, old_log_probs, clip_eps):
+            # CleanRL-like: the statistics detached after the fact
+            logratio = new_log_probs - old_log_probs
+            ratio = logratio.exp()
+            approx_kl = ((ratio - 1) - logratio).mean().detach()
+            clipfrac = ((ratio - 1.0).abs() > clip_eps).float().mean().detach()
+            return approx_kl, clipfrac
+        """),
+    ("probability_ratio", """
+        def probability_ratio(new_log_probs, old_log_probs):
+            # float64 arithmetic, cast back to float32
+            return torch.exp(new_log_probs.double() - old_log_probs.detach().double()).to(torch.float32)
+        """),
+]

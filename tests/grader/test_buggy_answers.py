@@ -6,7 +6,7 @@ Notebooks 01-02 list their cases here; later notebooks each have a module
 imports a submission would have), ``BUGS`` as ``(exercise, what is wrong,
 source, checks that must fail -- or ``ALL``: every check, for a non-answer that must score 0)``,
 ``CORRECT`` as ``(exercise, source)`` and, optionally, ``DETAILS``: the bugs that are wrong in a
-detail, not in the equation.
+detail, not in the equation, and ``MUST_SAY``: for a bug, what the feedback of a failed check must say.
 
 The rule of partial credit (grader/runner.py: partial_credit), tested over every bug case: a bug is
 a wrong equation unless ``DETAILS`` names it, and a wrong equation keeps at most half of its
@@ -366,6 +366,8 @@ def test_details_name_bugs():
 
 # What the feedback of a public check must say about a bug (the student reads it in the notebook's check()).
 MUST_SAY = {"terminal states not masked": "state 1 is terminal", "no terminal masking at all": "state 1 is terminal"}
+for _module in sorted(Path(__file__).parent.glob("buggy_nb*.py")):
+    MUST_SAY.update(getattr(importlib.import_module(_module.stem), "MUST_SAY", {}))
 SAYING = [(n, e, bug, src, MUST_SAY[bug]) for n, e, bug, src, _ in BUGS if bug in MUST_SAY]
 
 

@@ -7,6 +7,7 @@ EXERCISES = ("linear_epsilon", "dqn_target", "double_dqn_target", "dqn_loss", "p
 # these fails, the exercise keeps at most half of its points.
 # A target is a constant for the loss: its no-gradient check belongs to its equation. Properties: epsilon
 # monotone and bounded, probabilities normalised and blind to the TD error's sign, the learning run.
+# The float32 dtype the docstrings state is a property too (grader.suites.common.check_float32).
 EQUATION_CHECKS = {
     "linear_epsilon": ("test_endpoints", "test_midpoint", "test_stays_at_eps_end", "test_flat_after_decay",
                        "test_matches_reference"),

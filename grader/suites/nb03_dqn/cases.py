@@ -141,15 +141,16 @@ def check_bootstrap_mask(y: torch.Tensor, expected: torch.Tensor, batch: Batch) 
 # --------------------------------------------------------------------------- what a submission returned
 
 def as_targets(y, n: int) -> torch.Tensor:
-    """The targets a submission returned, validated: a (n,) float32 tensor (detached copy)."""
+    """The targets a submission returned, validated: a (n,) float tensor (a detached float32 copy). (A float64
+    target passes here: the float32 the docstring asks for is a check of its own, test_float32.)"""
     if not isinstance(y, torch.Tensor):
         raise Hint(f"returned {type(y).__name__}; expected a torch tensor of shape ({n},)")
     if tuple(y.shape) != (n,):
         raise Hint(f"returned shape {tuple(y.shape)}; expected ({n},), one target per transition "
                    f"(a max or gather that keeps a dimension of size 1 broadcasts against (B,) tensors)")
-    if y.dtype != torch.float32:
+    if not y.dtype.is_floating_point:
         raise Hint(f"returned dtype {y.dtype}; expected float32, like the batch's rewards")
-    return y.detach().clone()
+    return y.detach().float().clone()
 
 
 def as_loss(loss) -> torch.Tensor:

@@ -3,6 +3,7 @@
 import torch
 
 from grader.checks import Hint, check
+from grader.suites.common import check_float32
 from grader.suites.nb03_dqn.cases import (TableQ, as_targets, cartpole_batch, check_bootstrap_mask, hand_batch,
                                              network_pair, show, with_random_rewards)
 from grader.suites.nb03_dqn.cases import NET_PAIRS, as_finite, check_follows_target_net, q_network
@@ -104,3 +105,13 @@ def test_matches_reference_on_cartpole(submission, reference):
                 expected = reference.double_dqn_target(online, target_net, b, gamma)
                 torch.testing.assert_close(_target(submission, online, target_net, b, gamma), expected,
                                            rtol=1e-5, atol=1e-5)
+
+
+@check(exercise="double_dqn_target", points=1, visibility="public",
+       message="y is a float32 tensor, as the docstring says (the batch's rewards are float32): a float64 target "
+               "(a NumPy array, a float64 constant) is not, and the loss against a float32 critic would mix dtypes.")
+def test_float32(submission):
+    batch = hand_batch(ROWS)
+    y = submission.double_dqn_target(TableQ(ONLINE), TableQ(TARGET), batch, 0.9)
+    as_targets(y, len(batch.reward))
+    check_float32(y, "y")

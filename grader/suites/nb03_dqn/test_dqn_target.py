@@ -6,6 +6,7 @@ import torch
 
 from course.dqn import DQNConfig, train_dqn
 from grader.checks import Hint, check
+from grader.suites.common import check_float32
 from grader.suites.nb03_dqn.cases import (TableQ, as_targets, cartpole_batch, check_bootstrap_mask, hand_batch,
                                              network_pair, show, with_random_rewards)
 from grader.suites.nb03_dqn.cases import NET_PAIRS, as_finite, check_follows_target_net, q_network
@@ -114,3 +115,13 @@ def test_learns_cartpole(submission, reference):
     if wins < needed:
         raise Hint(f"solved on {wins} of {len(best)} seeds run; best mean evaluation returns "
                    f"{', '.join(f'{b:.0f}' for b in best)} ({time.perf_counter() - start:.0f} s)")
+
+
+@check(exercise="dqn_target", points=1, visibility="public",
+       message="y is a float32 tensor, as the docstring says (the batch's rewards are float32): a float64 target "
+               "(a NumPy array, a float64 constant) is not, and the loss against a float32 critic would mix dtypes.")
+def test_float32(submission):
+    batch = hand_batch(ROWS)
+    y = submission.dqn_target(TableQ(TABLE), batch, 0.9)
+    as_targets(y, len(batch.reward))
+    check_float32(y, "y")

@@ -7,6 +7,7 @@ EXERCISES = ("reward_to_go", "reinforce_loss", "normalized_advantages")
 # these fails, the exercise keeps at most half of its points.
 # What carries a gradient and what stays fixed belongs to the equation (returns, weights and advantages
 # are constants). Properties: eps used and a constant batch kept finite, the learning runs.
+# The float32 dtype the docstrings state is a property too (grader.suites.common.check_float32).
 EQUATION_CHECKS = {
     "reward_to_go": ("test_hand_computed", "test_stops_at_episode_boundaries", "test_truncated_step_bootstraps",
                      "test_matches_reference_on_cartpole", "test_matches_reference_on_pendulum", "test_edge_cases",

@@ -99,16 +99,17 @@ def episode_ends(case: Case) -> list[int]:
 
 
 def as_vector(x, n: int, what: str) -> torch.Tensor:
-    """A returned (n,) float32 tensor, finite; otherwise a Hint that says what it is."""
+    """A returned (n,) float tensor, finite, as float32; otherwise a Hint that says what it is. (A float64
+    tensor passes here: the dtype the docstring asks for is a check of its own, common.check_float32.)"""
     if not isinstance(x, torch.Tensor):
         raise Hint(f"{what}: returned {type(x).__name__}; expected a torch.Tensor of shape (B,) = ({n},)")
     if x.shape != (n,):
         raise Hint(f"{what}: shape {tuple(x.shape)}; expected (B,) = ({n},), one number per step")
-    if x.dtype != torch.float32:
+    if not x.dtype.is_floating_point:
         raise Hint(f"{what}: dtype {x.dtype}; expected torch.float32, like the batch")
     if not torch.isfinite(x).all():
         raise Hint(f"{what} contains nan or inf")
-    return x
+    return x.float()
 
 
 # Sums of many rewards: an absolute tolerance of 1e-4 (float32 rounding), the shared default otherwise.

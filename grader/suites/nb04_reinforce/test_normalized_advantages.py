@@ -8,6 +8,7 @@ into the critic, and a division by a zero standard deviation.
 import torch
 
 from grader.checks import Hint, check
+from grader.suites.common import check_float32
 from grader.suites.nb04_reinforce.cases import CARTPOLE, as_vector, real_batch
 
 HAND_RETURNS, HAND_BASELINE = [3.0, 5.0, 10.0, 2.0], [1.0, 1.0, 4.0, 2.0]  # A = 2, 4, 6, 0: mean 3
@@ -64,6 +65,20 @@ def test_no_gradient_into_the_baseline(submission):
         raise Hint("your weights require grad: a gradient would flow from the policy loss into the critic")
     w = as_vector(w, 4, "weights")
     assert _matches(w, G - b.detach()), "your weights are not the standardised advantages (see the hand-computed check)"
+    w = submission.normalized_advantages(G.clone().requires_grad_(True), b.detach().clone().requires_grad_(True), 1e-8)
+    if isinstance(w, torch.Tensor) and w.requires_grad:
+        raise Hint("with returns that require grad too (bootstrapped from a critic, as in notebook 09), your weights "
+                   "require grad: detach the advantages themselves, not only the baseline")
+
+
+@check(exercise="normalized_advantages", points=1, visibility="public",
+       message="The weights are a float32 tensor, as the docstring says (the returns and the baseline are "
+               "float32): a float64 result (NumPy, a float64 constant) is not.")
+def test_float32(submission):
+    G, b = torch.tensor(HAND_RETURNS), torch.tensor(HAND_BASELINE)
+    w = submission.normalized_advantages(G.clone(), b.clone(), 1e-8)
+    as_vector(w, 4, "weights")
+    check_float32(w, "weights")
 
 
 @check(exercise="normalized_advantages", points=1, visibility="public",

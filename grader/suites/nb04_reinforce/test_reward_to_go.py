@@ -9,6 +9,7 @@ public check.
 import torch
 
 from grader.checks import Hint, check
+from grader.suites.common import check_float32, check_no_graph
 from grader.suites.nb04_reinforce.cases import (CARTPOLE, HAND_EXPECTED, HAND_GAMMA, PENDULUM, as_vector,
                                                   assert_close, case_of, describe, episode_ends, hand_batch,
                                                   real_batch, require_cartpole_learning, with_terminations)
@@ -106,7 +107,8 @@ def test_no_gradient(submission, reference):
     case = case_of(real_batch(CARTPOLE, seed=6))
     mine = submission.reward_to_go(case.rewards, case.terminated, case.truncated,
                                    case.next_values.clone().requires_grad_(True), 0.99)
-    assert isinstance(mine, torch.Tensor) and not mine.requires_grad, "the returns require grad"
+    check_no_graph(mine, "the returns", "They are fixed numbers for the loss: a gradient through them would pull "
+                   "on the critic.")
     assert_close(as_vector(mine.detach(), len(case.rewards), "returns"), _run(reference.reward_to_go, case))
 
 
@@ -116,3 +118,13 @@ def test_no_gradient(submission, reference):
                "evaluation return of 475 (5 episodes) within 100,000 environment steps for a majority of 3 seeds.")
 def test_reinforce_learns_cartpole(submission, reference):
     require_cartpole_learning(submission.reward_to_go, reference.reinforce_loss, reference.normalized_advantages)
+
+
+@check(exercise="reward_to_go", points=1, visibility="public",
+       message="The returns are a float32 tensor, as the docstring says (the batch is float32): a float64 result "
+               "(torch.tensor of a list built with NumPy or math, a float64 accumulator) is not.")
+def test_float32(submission):
+    case = hand_batch()
+    returns = submission.reward_to_go(*case.clone(), HAND_GAMMA)
+    as_vector(returns, len(case.rewards), "returns")
+    check_float32(returns, "returns")

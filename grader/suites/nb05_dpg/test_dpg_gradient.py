@@ -8,6 +8,7 @@ states with the course's networks it is checked against finite differences of me
 import torch
 
 from grader.checks import Hint, check
+from grader.suites.common import check_no_graph
 from grader.suites.nb05_dpg.cases import (as_gradient, describe, directional_fd, flat, fresh, lqr_case,
                                              lqr_fd_gradient, network_case, no_gradient_left)
 from grader.suites.continuous import CHEETAH, PENDULUM
@@ -44,17 +45,28 @@ def test_lqr_two_actions(submission):
 
 @check(exercise="dpg_gradient", points=2, visibility="public",
        message="The function returns the gradient and changes nothing: no parameter's .grad may be filled "
-               "(loss.backward() fills the critic's too; torch.autograd.grad does not), and the returned tensors "
-               "carry no gradient history (.detach()). (This check counts once the gradient is right.)")
+               "(loss.backward() fills the critic's too; torch.autograd.grad does not). (This check counts once "
+               "the gradient is right.)")
 def test_no_gradient_left_behind(submission):
     case = lqr_case(2, 1, seed=1)
     out = submission.dpg_gradient(case.actor, case.critic, case.obs)
     no_gradient_left(case)
     (g,) = as_gradient(out, case.actor)
-    if any(isinstance(x, torch.Tensor) and x.requires_grad for x in (out if isinstance(out, (list, tuple)) else [out])):
-        raise Hint("the returned gradient requires grad: return g.detach()")
     if not torch.allclose(g, torch.as_tensor(case.lqr.gradient(case.theta)), rtol=1e-6, atol=1e-8):
         raise Hint("your gradient is not the DPG here (see the other checks): this check counts only once it is")
+
+
+@check(exercise="dpg_gradient", points=1, visibility="public",
+       message="The returned gradient is a number for an optimiser to step with, not part of a graph: it must "
+               "carry no gradient history (torch.autograd.grad without create_graph=True, or .detach()). One "
+               "that keeps the graph holds the actor's and the critic's activations alive, and a later "
+               "backward through it would differentiate the gradient itself.")
+def test_returns_no_graph(submission):
+    case = lqr_case(2, 1, seed=1)
+    out = submission.dpg_gradient(case.actor, case.critic, case.obs)
+    as_gradient(out, case.actor)
+    check_no_graph(list(out) if isinstance(out, (list, tuple)) else out, "the returned gradient",
+                   "It is the DPG's value, which an optimiser applies; nothing back-propagates through it.")
 
 
 @check(exercise="dpg_gradient", points=3, visibility="hidden",

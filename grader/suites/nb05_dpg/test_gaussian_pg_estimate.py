@@ -11,6 +11,7 @@ expected value is known for every sigma.
 import torch
 
 from grader.checks import Hint, calls, check
+from grader.suites.common import check_no_graph
 from grader.suites.nb05_dpg.cases import (as_gradient, flat, fresh, lqr_case, network_case, no_gradient_left,
                                              repeated_estimates, within_five_sigma)
 from grader.suites.continuous import CHEETAH, PENDULUM
@@ -51,19 +52,27 @@ def test_mean_matches_the_exact_gradient(submission):
 
 @check(exercise="gaussian_pg_estimate", points=2, visibility="public",
        message="The function returns the estimate and changes nothing but the generator: no parameter's .grad "
-               "may be filled (loss.backward() fills the critic's too; use torch.autograd.grad), and the "
-               "returned tensors carry no gradient history. (This check counts once the estimate is random "
-               "and of the right shape.)")
+               "may be filled (loss.backward() fills the critic's too; use torch.autograd.grad). (This check "
+               "counts once the estimate is random and of the right shape.)")
 def test_no_gradient_left_behind(submission):
     case = lqr_case(2, 1, seed=2)
     out = submission.gaussian_pg_estimate(case.actor, case.critic, case.obs, 0.5, 8, torch.Generator().manual_seed(0))
     no_gradient_left(case)
     as_gradient(out, case.actor)
-    if any(isinstance(x, torch.Tensor) and x.requires_grad for x in (out if isinstance(out, (list, tuple)) else [out])):
-        raise Hint("the returned estimate requires grad: return g.detach()")
     again = submission.gaussian_pg_estimate(case.actor, case.critic, case.obs, 0.5, 8, torch.Generator().manual_seed(1))
     if torch.equal(flat(as_gradient(out, case.actor)), flat(as_gradient(again, case.actor))):
         raise Hint("two seeds gave the same estimate: this check counts only once the estimate samples actions")
+
+
+@check(exercise="gaussian_pg_estimate", points=1, visibility="public",
+       message="The returned estimate is a number for an optimiser to step with: it must carry no gradient "
+               "history (torch.autograd.grad without create_graph=True, or .detach()).")
+def test_returns_no_graph(submission):
+    case = lqr_case(2, 1, seed=2)
+    out = submission.gaussian_pg_estimate(case.actor, case.critic, case.obs, 0.5, 8, torch.Generator().manual_seed(0))
+    as_gradient(out, case.actor)
+    check_no_graph(list(out) if isinstance(out, (list, tuple)) else out, "the returned estimate",
+                   "It is the gradient's value, which an optimiser applies; nothing back-propagates through it.")
 
 
 @check(exercise="gaussian_pg_estimate", points=3, visibility="hidden", timeout=15,
@@ -102,3 +111,34 @@ def test_uses_n_actions(submission):
         spread[M] = estimates.var(0).sum().sqrt().item()
     ratio = spread[1] / max(spread[16], 1e-30)
     assert 2.5 < ratio < 6.5, f"spread with 1 action / with 16 actions = {ratio:.2f}, expected about 4"
+
+
+# Measured with the reference estimator on this case (2 states, 1 action, 16 actions per state, 30 estimates
+# per sigma): spread(sigma = 0.1) / spread(sigma = 1) was 7.6 to 9.6 over 200 sets of seeds (seeds k * 1000 ..
+# k * 1000 + 29: a correct answer that draws its noise in another order sees other samples); with a per-state
+# mean baseline subtracted from Q (still a score-function estimator) 0.52 to 0.91 over 20 sets; the pathwise
+# gradient grad_theta Q(s, mu + sigma eps) gives 0.100 (its random part is sigma H eps: exactly proportional
+# to sigma). The threshold 0.3 rejects the pathwise estimate and no score-function one measured
+# (false rejects: 0 of 220).
+SPREAD_RATIO_MIN = 0.3
+
+
+@check(exercise="gaussian_pg_estimate", points=2, visibility="public", timeout=15,
+       message="The exercise asks for the score-function estimator, Q(s, a) grad_theta log pi(a | s) with a and "
+               "Q(s, a) fixed numbers: its spread GROWS as sigma shrinks (the 1 / sigma^2 in grad log pi), which "
+               "is the point of the exercise. Here the spread of 30 estimates at sigma = 0.1 and at sigma = 1 "
+               "(2 states, 1 action, 16 actions per state) is compared. The pathwise (reparameterisation) "
+               "gradient grad_theta Q(s, mu_theta(s) + sigma eps) has the same mean but a spread proportional "
+               "to sigma: it is another estimator, the DPG's noisy cousin.")
+def test_score_function_spread(submission):
+    case = lqr_case(2, 1, seed=3)
+    spread = {}
+    for sigma in (0.1, 1.0):
+        estimates = repeated_estimates(submission.gaussian_pg_estimate, case, sigma, 16, range(30))
+        spread[sigma] = estimates.var(0).sum().sqrt().item()
+    ratio = spread[0.1] / max(spread[1.0], 1e-30)
+    if ratio < SPREAD_RATIO_MIN:
+        raise Hint(f"the spread of your estimates at sigma = 0.1 is {ratio:.3g} x that at sigma = 1: it shrinks with "
+                   "sigma, as the pathwise (reparameterisation) gradient's does (differentiating Q(s, mu + sigma "
+                   "eps) through the action). The score-function estimate keeps a and Q(s, a) fixed and "
+                   "differentiates log pi(a | s) only; its spread grows as sigma shrinks")

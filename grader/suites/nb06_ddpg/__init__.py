@@ -12,6 +12,7 @@ MAY_MODIFY = {"ou_noise_step": ("rng",), "soft_update": ("target",)}
 # The critic's target is a constant (its no-gradient check is of the equation); the actor's loss must send
 # its gradient into the actor. Properties: x left unchanged, one draw per dimension from the rng, the online
 # network untouched, the target moved in place and off the graph, no backward() or step, the learning run.
+# The float32 dtype the docstrings state is a property too (grader.suites.common.check_float32).
 EQUATION_CHECKS = {
     "ou_noise_step": ("test_mean_reversion_without_noise", "test_noise_scale_is_sigma_sqrt_dt",
                       "test_one_step_mean_and_variance"),

@@ -7,7 +7,7 @@ import torch
 from course.offpolicy import train_ddpg
 from course.replay import Batch
 from grader.checks import Hint, check
-from grader.suites.common import as_finite, assert_close, majority_learns
+from grader.suites.common import as_finite, assert_close, check_float32, majority_learns
 from grader.suites.continuous import (CHEETAH, PENDULUM, Recorder, action_space, actor, as_target,
                                      check_follows_target_critic, critic, pendulum_loop, real_batch, with_terminations)
 from grader.testnets import FirstPlusThreeA, TwiceFirst
@@ -125,3 +125,13 @@ def test_ddpg_learns_pendulum(submission, reference):
     wins, lines = majority_learns(train, seeds=(0, 1, 2))
     if wins < 2:
         raise Hint("; ".join(lines))
+
+
+@check(exercise="ddpg_critic_target", points=1, visibility="public",
+       message="y is a float32 tensor, as the docstring says (the batch's rewards are float32): a float64 target "
+               "(a NumPy array, a float64 constant) is not, and the loss against a float32 critic would mix dtypes.")
+def test_float32(submission):
+    batch, target_actor, target_critic = _case(PENDULUM)
+    y = submission.ddpg_critic_target(batch, target_actor, target_critic, GAMMA)
+    as_target(y, batch)
+    check_float32(y, "y")

@@ -7,6 +7,7 @@ EXERCISES = ("td3_target", "twin_critic_loss", "update_actor_now")
 # these fails, the exercise keeps at most half of its points.
 # The target is a constant (its no-gradient check is of the equation). Properties: the critics evaluated
 # at the stored transitions with no side effects, the learning runs.
+# The float32 dtype the docstrings state is a property too (grader.suites.common.check_float32).
 EQUATION_CHECKS = {
     "td3_target": ("test_hand_computed", "test_shape_and_no_gradient", "test_matches_reference_on_pendulum",
                    "test_matches_reference_on_halfcheetah", "test_smoothing_noise_clipped_per_dimension",

@@ -19,7 +19,7 @@ import torch
 from course.offpolicy import TD3Config, train_td3
 from course.replay import Batch
 from grader.checks import Hint, check
-from grader.suites.common import as_finite, assert_close, majority_learns
+from grader.suites.common import as_finite, assert_close, check_float32, majority_learns
 from grader.suites.continuous import (BOX, CHEETAH, HALF_WIDTH, PENDULUM, Recorder, action_space, actor, as_target,
                                      box_actions, check_follows_target_critic, pendulum_loop, real_batch, twin_critic,
                                      with_terminations)
@@ -267,3 +267,13 @@ def test_td3_learns_pendulum(submission, reference):
     wins, lines = majority_learns(train, seeds=(0, 1, 2))
     if wins < 2:
         raise Hint("; ".join(lines))
+
+
+@check(exercise="td3_target", points=1, visibility="public",
+       message="y is a float32 tensor, as the docstring says (the batch's rewards are float32): a float64 target "
+               "(a NumPy array, a float64 constant) is not, and the loss against a float32 critic would mix dtypes.")
+def test_float32(submission):
+    case = _real(PENDULUM, seed=0)
+    y = submission.td3_target(*case.args(case.actor, case.critic))
+    as_target(y, case.batch)
+    check_float32(y, "y")

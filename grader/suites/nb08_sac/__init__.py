@@ -8,6 +8,7 @@ EXERCISES = ("squashed_gaussian_sample", "soft_target", "sac_actor_loss", "tempe
 # What carries a gradient belongs to the equation: the reparameterised sample, the actor's loss through
 # both the action and log pi, alpha and log pi detached where they are constants, the target a constant.
 # Properties: stability where tanh saturates, the learning runs.
+# The float32 dtype the docstrings state is a property too (grader.suites.common.check_float32).
 EQUATION_CHECKS = {
     "squashed_gaussian_sample": ("test_hand_computed", "test_density_integrates_to_one", "test_sum_over_dimensions",
                                  "test_reparameterised", "test_matches_torch_on_pendulum",

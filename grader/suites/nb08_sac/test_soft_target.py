@@ -13,7 +13,7 @@ from course.loop import LoopConfig
 from course.replay import Batch
 from course.sac import SACConfig, train_sac
 from grader.checks import Hint, check
-from grader.suites.common import HALFCHEETAH_RANDOM_RETURN, as_finite, assert_close, majority_learns
+from grader.suites.common import HALFCHEETAH_RANDOM_RETURN, as_finite, assert_close, check_float32, majority_learns
 from grader.suites.continuous import (CHEETAH, PENDULUM, Recorder, action_space, as_target,
                                      check_follows_target_critic, real_batch, twin_critic, with_terminations)
 from grader.suites.nb08_sac.cases import policy_case, require_pendulum_learning, squash_reference
@@ -192,3 +192,13 @@ def test_sac_learns_halfcheetah(submission, reference):
     wins, lines = majority_learns(train, seeds=(0, 1, 2))
     if wins < 2:
         raise Hint("; ".join(lines))
+
+
+@check(exercise="soft_target", points=1, visibility="public",
+       message="y is a float32 tensor, as the docstring says (the batch's rewards are float32): a float64 target "
+               "(a NumPy array, a float64 constant) is not, and the loss against a float32 critic would mix dtypes.")
+def test_float32(submission):
+    case = _Case(PENDULUM, seed=0)
+    y = submission.soft_target(*case.args())
+    as_target(y, case.batch)
+    check_float32(y, "y")

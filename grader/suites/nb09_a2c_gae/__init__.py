@@ -7,6 +7,7 @@ EXERCISES = ("n_step_advantages", "gae_advantages", "a2c_loss")
 # these fails, the exercise keeps at most half of its points.
 # Advantages and returns are constants for the losses: their no-gradient checks are of the equation.
 # Properties: the learning runs.
+# The float32 dtype the docstrings state is a property too (grader.suites.common.check_float32).
 EQUATION_CHECKS = {
     "n_step_advantages": ("test_hand_computed", "test_stops_at_episode_ends", "test_matches_reference_on_cartpole",
                           "test_one_step_is_the_td_error"),

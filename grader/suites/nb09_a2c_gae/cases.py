@@ -95,17 +95,18 @@ def episode_ends(case: Case) -> list[tuple[int, int]]:
 # --------------------------------------------------------------------------- results
 
 def as_grid(x, case: Case, what: str) -> torch.Tensor:
-    """A returned (T, N) float32 tensor, finite; otherwise a Hint that says what it is."""
+    """A returned (T, N) float tensor, finite, as float32; otherwise a Hint that says what it is. (A float64
+    tensor passes here: the dtype the docstring asks for is a check of its own, common.check_float32.)"""
     if not isinstance(x, torch.Tensor):
         raise Hint(f"{what}: returned {type(x).__name__}; expected a torch.Tensor of shape (T, N)")
     if x.shape != case.rewards.shape:
         raise Hint(f"{what}: shape {tuple(x.shape)}; expected (T, N) = {tuple(case.rewards.shape)}, one number "
                    "per step of each environment")
-    if x.dtype != torch.float32:
+    if not x.dtype.is_floating_point:
         raise Hint(f"{what}: dtype {x.dtype}; expected torch.float32, like the rollout")
     if not torch.isfinite(x).all():
         raise Hint(f"{what} contains nan or inf")
-    return x
+    return x.float()
 
 
 def as_pair(out, case: Case) -> tuple[torch.Tensor, torch.Tensor]:

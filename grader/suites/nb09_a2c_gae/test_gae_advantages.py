@@ -9,6 +9,7 @@ across an episode boundary each have their own check, each changing one flag on 
 import torch
 
 from grader.checks import Hint, check
+from grader.suites.common import check_float32
 from grader.suites.nb09_a2c_gae.cases import (CARTPOLE, PENDULUM, as_grid, as_pair, assert_close, describe,
                                                  episode_ends, hand_rollout, real_rollout,
                                                  require_cartpole_learning, with_terminations)
@@ -106,7 +107,8 @@ def test_lambda_limits(submission, reference):
 def test_no_gradient(submission, reference):
     case = real_rollout(CARTPOLE, seed=6)
     values = case.values.clone().requires_grad_(True)
-    mine = as_pair(submission.gae_advantages(case.rewards, values, case.next_values, case.terminated,
+    next_values = case.next_values.clone().requires_grad_(True)
+    mine = as_pair(submission.gae_advantages(case.rewards, values, next_values, case.terminated,
                                              case.truncated, 0.99, 0.95), case)
     assert not mine[0].requires_grad and not mine[1].requires_grad, "advantages or returns require grad"
     assert_close(mine[0].detach(), _run(reference.gae_advantages, case)[0])
@@ -119,3 +121,14 @@ def test_no_gradient(submission, reference):
                "seeds.")
 def test_a2c_learns_cartpole(submission, reference):
     require_cartpole_learning(submission.gae_advantages, reference.a2c_loss)
+
+
+@check(exercise="gae_advantages", points=1, visibility="public", timeout=1,
+       message="The advantages and the returns are float32 tensors, as the docstring says (the rollout is "
+               "float32): float64 results (NumPy, a float64 accumulator) are not.")
+def test_float32(submission):
+    case = hand_rollout()
+    out = submission.gae_advantages(*case.clone(), 0.9, 0.8)
+    as_pair(out, case)
+    check_float32(out[0], "advantages")
+    check_float32(out[1], "returns")

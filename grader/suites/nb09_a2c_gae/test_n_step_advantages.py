@@ -4,6 +4,7 @@ advantages``, every input (T, N)."""
 import torch
 
 from grader.checks import Hint, check
+from grader.suites.common import check_float32
 from grader.suites.nb09_a2c_gae.cases import (CARTPOLE, as_grid, assert_close, describe, episode_ends,
                                                  hand_rollout, real_rollout)
 
@@ -12,7 +13,7 @@ def _run(fn, case, gamma, n):
     return as_grid(fn(*case.clone(), gamma, n), case, "advantages")
 
 
-@check(exercise="n_step_advantages", points=3, visibility="public",
+@check(exercise="n_step_advantages", points=3, visibility="public", timeout=3,
        message="A^(n)_t = r_t + ... + gamma^(k-1) r_{t+k-1} + gamma^k (1 - terminated) V(s_{t+k}) - V(s_t), with "
                "k = n unless the episode or the rollout ends first. Here n = 2, gamma = 0.5. Column 0, t = 0: "
                "1 + 0.5 * 2 + 0.25 * V(s_2) - 10 = 1 + 1 + 3 - 10 = -5; t = 1: 2 + 0.5 * 3 + 0 (terminated at "
@@ -66,9 +67,20 @@ def test_matches_reference_on_cartpole(submission, reference):
 def test_one_step_is_the_td_error(submission):
     case = real_rollout(CARTPOLE, seed=8)
     values = case.values.clone().requires_grad_(True)
-    adv = submission.n_step_advantages(case.rewards, values, case.next_values, case.terminated, case.truncated,
-                                       0.9, 1)
+    next_values = case.next_values.clone().requires_grad_(True)
+    adv = submission.n_step_advantages(case.rewards, values, next_values, case.terminated, case.truncated, 0.9, 1)
     adv = as_grid(adv, case, "advantages")
     if adv.requires_grad:
-        raise Hint("the advantages require grad: detach values (or compute under torch.no_grad())")
+        raise Hint("the advantages require grad (values and next_values came with requires_grad=True, as a "
+                   "critic's outputs do): detach both (or compute under torch.no_grad())")
     assert_close(adv, case.rewards + 0.9 * (1 - case.terminated) * case.next_values - case.values)
+
+
+@check(exercise="n_step_advantages", points=1, visibility="public", timeout=1,
+       message="The advantages are a float32 tensor, as the docstring says (the rollout is float32): a float64 "
+               "result (NumPy, a float64 accumulator) is not.")
+def test_float32(submission):
+    case = hand_rollout()
+    adv = submission.n_step_advantages(*case.clone(), 0.9, 2)
+    as_grid(adv, case, "advantages")
+    check_float32(adv, "advantages")

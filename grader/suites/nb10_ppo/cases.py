@@ -82,7 +82,8 @@ def regions(rho: torch.Tensor, advantages: torch.Tensor, eps: float) -> dict[str
 # --------------------------------------------------------------------------- results
 
 def as_vector(x, like: torch.Tensor, what: str) -> torch.Tensor:
-    """A returned (B,) float tensor, finite; otherwise a Hint that says what it is."""
+    """A returned (B,) float tensor, finite, as float32; otherwise a Hint that says what it is. (A float64
+    tensor passes here: the dtype the docstring asks for is a check of its own, common.check_float32.)"""
     if not isinstance(x, torch.Tensor):
         raise Hint(f"{what}: returned {type(x).__name__}; expected a torch.Tensor of shape (B,)")
     if x.shape != like.shape:
@@ -120,6 +121,38 @@ def surrogate_grad(fn, rho: torch.Tensor, advantages: torch.Tensor, eps: float, 
     zero = torch.zeros_like(rho)
     return (loss.detach(), zero if rho.grad is None else rho.grad.clone(),
             zero if advantages.grad is None else advantages.grad.clone())
+
+
+def _clip_log_ratio(rho, a, eps):
+    clipped = torch.exp(torch.clamp(torch.log(rho), -eps, eps)) * a
+    return -torch.min(rho * a, clipped).mean()
+
+
+# Classic wrong surrogates, each with what it does wrong: an answer whose loss and gradient both match one of
+# them is told its mistake by name (the checks would otherwise say only that it differs).
+SURROGATE_MISTAKES = {
+    "the log-ratio clipped to [-eps, eps] (exp(clamp(log rho, -eps, eps))): PPO clips rho itself to "
+    "[1 - eps, 1 + eps], and exp(+-eps) is not 1 +- eps": _clip_log_ratio,
+    "a one-sided clip (rho capped at 1 + eps only): clip rho to [1 - eps, 1 + eps], both bounds":
+        lambda rho, a, eps: -torch.min(rho * a, torch.clamp(rho, max=1 + eps) * a).mean(),
+    "a one-sided clip (rho floored at 1 - eps only): clip rho to [1 - eps, 1 + eps], both bounds":
+        lambda rho, a, eps: -torch.min(rho * a, torch.clamp(rho, min=1 - eps) * a).mean(),
+    "the min taken after the mean (min of the two batch means): take the min per sample, then the mean":
+        lambda rho, a, eps: -torch.min((rho * a).mean(), (torch.clamp(rho, 1 - eps, 1 + eps) * a).mean()),
+    "the clipped term alone, without the min: the min with the unclipped rho A is what makes the bound "
+    "pessimistic (a move back is never stopped)":
+        lambda rho, a, eps: -(torch.clamp(rho, 1 - eps, 1 + eps) * a).mean(),
+}
+
+
+def name_surrogate_mistake(loss: torch.Tensor, grad: torch.Tensor, rho: torch.Tensor, advantages: torch.Tensor,
+                           eps: float) -> None:
+    """A Hint naming the classic mistake whose loss and gradient into rho are those of the submission's, if any."""
+    for what, fn in SURROGATE_MISTAKES.items():
+        their_loss, their_grad, _ = surrogate_grad(fn, rho, advantages, eps)
+        if torch.isclose(loss, their_loss, rtol=1e-5, atol=1e-6) and torch.allclose(grad, their_grad, rtol=1e-4,
+                                                                                   atol=1e-7):
+            raise Hint(f"your loss and its gradient are those of {what}")
 
 
 # --------------------------------------------------------------------------- learning runs

@@ -10,8 +10,8 @@ import math
 import torch
 
 from grader.checks import Hint, check
-from grader.suites.nb10_ppo.cases import (CARTPOLE, EPS, HALFCHEETAH, PENDULUM, policy_pair, regions,
-                                            require_cartpole_learning, surrogate_grad)
+from grader.suites.nb10_ppo.cases import (CARTPOLE, EPS, HALFCHEETAH, PENDULUM, name_surrogate_mistake, policy_pair,
+                                            regions, require_cartpole_learning, surrogate_grad)
 
 HAND_RHO = [0.5, 1.1, 1.5, 0.5, 1.1, 1.5]
 HAND_A = [1.0, 1.0, 1.0, -1.0, -1.0, -1.0]
@@ -32,6 +32,8 @@ def test_hand_computed(submission):
                        "the optimiser minimises, so the loss is minus the objective")
         raise Hint("L = -0.1: that is max(...) where PPO takes min(...) (an optimistic bound instead of a "
                    "pessimistic one)")
+    if not (torch.isclose(loss, torch.tensor(0.1), atol=1e-6) and torch.allclose(g, torch.tensor(HAND_GRAD), atol=1e-6)):
+        name_surrogate_mistake(loss, g, torch.tensor(HAND_RHO), torch.tensor(HAND_A), EPS)
     assert torch.isclose(loss, torch.tensor(0.1), atol=1e-6), f"L = {loss.item():.6g}, expected 0.1"
     assert torch.allclose(g, torch.tensor(HAND_GRAD), atol=1e-6), (
         f"dL/drho = {[round(x, 4) for x in g.tolist()]}, expected {[round(x, 4) for x in HAND_GRAD]}")
@@ -140,6 +142,8 @@ def _compare(submission, reference, env_id, eps, scale):
     adv = scale * pair.advantages
     loss, g, _ = surrogate_grad(submission.clipped_surrogate_loss, rho, adv, eps)
     ref_loss, ref_g, _ = surrogate_grad(reference.clipped_surrogate_loss, rho, adv, eps)
+    if not (torch.isclose(loss, ref_loss, rtol=1e-5, atol=1e-6) and torch.allclose(g, ref_g, rtol=1e-4, atol=1e-7)):
+        name_surrogate_mistake(loss, g, rho, adv, eps)
     assert torch.isclose(loss, ref_loss, rtol=1e-5, atol=1e-6), f"loss {loss.item():.6g}, expected {ref_loss.item():.6g}"
     if not torch.allclose(g, ref_g, rtol=1e-4, atol=1e-7):
         raise Hint(f"the gradient into rho differs on {int((~torch.isclose(g, ref_g, rtol=1e-4, atol=1e-7)).sum())} "

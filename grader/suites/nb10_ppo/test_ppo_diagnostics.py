@@ -5,6 +5,7 @@ import math
 import torch
 
 from grader.checks import Hint, check
+from grader.suites.common import check_float32, check_no_graph
 from grader.suites.nb10_ppo.cases import CARTPOLE, EPS, PENDULUM, as_diagnostics, policy_pair
 
 HAND_RHO = [2.0, 1.0, 0.5, 1.1, 1.21]
@@ -69,3 +70,29 @@ def test_direction(submission, reference):
     swapped = float(reference.ppo_diagnostics(pair.old_log_probs, pair.new_log_probs, EPS)[0])
     assert abs(ref - swapped) > 1e-3, "the check's policies must tell the directions apart"
     assert abs(kl - ref) <= 1e-5 * max(1.0, abs(ref)), f"approx_kl {kl:.6g}"
+
+
+@check(exercise="ppo_diagnostics", points=1, visibility="public", timeout=1,
+       message="Diagnostics are numbers to watch, not losses: given new log-probabilities that require grad (as "
+               "they do inside PPO's epoch), approx_kl and clip_fraction must carry no gradient history "
+               "(compute them under torch.no_grad(), or from detached log-probabilities). A graph kept alive "
+               "holds the policy's activations in memory until the numbers are dropped.")
+def test_no_graph(submission):
+    new = (torch.log(torch.tensor(HAND_RHO)) - 1.5).requires_grad_(True)  # as in _hand
+    out = submission.ppo_diagnostics(new, torch.full((len(HAND_RHO),), -1.5), EPS)
+    as_diagnostics(out)
+    check_no_graph(tuple(out), "approx_kl or clip_fraction", "They are diagnostics: nothing may back-propagate "
+                   "through them.")
+
+
+@check(exercise="ppo_diagnostics", points=1, visibility="public", timeout=1,
+       message="approx_kl and clip_fraction are two scalar float32 tensors, as the docstring says: not Python "
+               "floats (.item() belongs where they are logged) and not float64 (a mean of booleans cast with "
+               ".double(), or NumPy).")
+def test_float32(submission):
+    out = submission.ppo_diagnostics(torch.log(torch.tensor(HAND_RHO)) - 1.5, torch.full((len(HAND_RHO),), -1.5), EPS)
+    as_diagnostics(out)
+    for x, what in zip(out, ("approx_kl", "clip_fraction")):
+        check_float32(x, what)
+        if x.dim() != 0:
+            raise Hint(f"{what}: shape {tuple(x.shape)}; expected a scalar tensor, shape ()")

@@ -10,6 +10,7 @@ import math
 import torch
 
 from grader.checks import Hint, check
+from grader.suites.common import check_float32
 from grader.suites.nb10_ppo.cases import CARTPOLE, HALFCHEETAH, PENDULUM, as_vector, policy_pair
 
 HAND_NEW = [math.log(0.5), math.log(0.1), math.log(0.9)]
@@ -45,9 +46,24 @@ def test_gradient_from_the_new_log_probs_only(submission):
     if isinstance(rho, torch.Tensor) and rho.requires_grad:
         raise Hint("rho carries a gradient into old_log_probs: detach them, they are fixed numbers")
     as_vector(rho, new, "rho")
+    rho = submission.probability_ratio(new.clone().requires_grad_(True), old.clone().requires_grad_(True))
+    if not (isinstance(rho, torch.Tensor) and rho.requires_grad):
+        raise Hint("with both inputs requiring grad, rho carries no gradient: detach only old_log_probs, never "
+                   "the new ones (the policy learns through them)")
 
 
-@check(exercise="probability_ratio", points=2, visibility="public",
+@check(exercise="probability_ratio", points=1, visibility="public", timeout=1,
+       message="rho is a float32 tensor, as the docstring says (the log-probabilities are float32): a float64 "
+               "result (from NumPy, math or a float64 constant) doubles the memory of every minibatch and meets "
+               "the float32 networks in the loss.")
+def test_float32(submission):
+    new, old = torch.tensor(HAND_NEW), torch.tensor(HAND_OLD)
+    rho = submission.probability_ratio(new, old)
+    as_vector(rho, new, "rho")
+    check_float32(rho, "rho")
+
+
+@check(exercise="probability_ratio", points=2, visibility="public", timeout=2,
        message="Compute the ratio in log space, exp(new_log_probs - old_log_probs), not as exp(new) / exp(old): "
                "an action the policy finds unlikely has a log-probability such as -120, whose exp is 0 in "
                "float32, and 0 / 0 is nan. Here log pi_theta = -120 and log pi_theta_old = -120.5: rho = "
