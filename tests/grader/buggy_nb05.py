@@ -194,3 +194,9 @@ CORRECT += [
             return [g.detach() for g in torch.autograd.grad((w * mean).sum() / B, list(actor.parameters()))]
         """),
 ]
+BUGS += [
+    ("gaussian_pg_estimate", "the states tiled for the critic where the actions are interleaved state by state",
+     _gauss().replace("q = critic(obs.repeat_interleave(n_actions, dim=0), actions)", "q = critic(obs.repeat(n_actions, 1), actions)"),
+     {"test_mean_matches_the_exact_gradient", "test_mean_on_hidden_lqrs"}),
+]
+MUST_SAY = {"the states tiled for the critic where the actions are interleaved state by state": "states tiled"}

@@ -81,10 +81,39 @@ def test_returns_no_graph(submission):
                "than 5 standard errors from the exact policy gradient. Check sigma^2, the sum of log pi over "
                "action dimensions, the mean over all B x M samples, and that a and Q(s, a) are detached.")
 def test_mean_on_hidden_lqrs(submission):
+    def _name_the_pairing(estimates, case, sigma):
+        """A Hint if the estimates are those of a classic pairing mistake, drawn with the same noise: the states
+        tiled (obs.repeat(M, 1): s_0, s_1, ..., s_0, s_1, ...) where the actions are interleaved state by state
+        (rows i M .. i M + M - 1 belong to state i), for the critic or for the log-probability's mean."""
+        def variant(tile_q: bool, tile_mean: bool):
+            def fn(actor, critic, obs, sigma, n_actions, generator):
+                mean = actor(obs)
+                B, k = mean.shape
+                eps = torch.randn(B, n_actions, k, generator=generator, dtype=mean.dtype)
+                actions = (mean.detach()[:, None, :] + sigma * eps).reshape(B * n_actions, k)
+                with torch.no_grad():
+                    q = critic(obs.repeat(n_actions, 1) if tile_q else obs.repeat_interleave(n_actions, dim=0), actions)
+                mu = mean.repeat(n_actions, 1) if tile_mean else mean.repeat_interleave(n_actions, dim=0)
+                log_prob = torch.distributions.Normal(mu, sigma).log_prob(actions).sum(-1)
+                return [g.detach() for g in torch.autograd.grad((q * log_prob).mean(), list(actor.parameters()))]
+            return fn
+
+        for tile_q, tile_mean, where in ((True, False, "the critic's"), (False, True, "the log-probability's mean's"),
+                                         (True, True, "the critic's and the mean's")):
+            theirs = torch.stack([flat(variant(tile_q, tile_mean)(case.actor, case.critic, case.obs, sigma, 500,
+                                                                  torch.Generator().manual_seed(s))) for s in range(20)])
+            if torch.allclose(estimates, theirs, rtol=1e-4, atol=1e-8):
+                raise Hint(f"your estimates are those of {where} states tiled (obs.repeat(M, 1): s_0, s_1, ..., s_0, "
+                           "s_1, ...) while the actions are interleaved state by state (rows i M .. i M + M - 1 belong "
+                           "to state i): each action is scored at another state's value. Repeat the states the way the "
+                           "actions are laid out: obs.repeat_interleave(M, dim=0)")
+
     for n, m, seed, sigma in ((2, 1, 11, 1.0), (4, 3, 12, 0.2), (5, 2, 13, 2.0)):
         case = lqr_case(n, m, seed, sigma=sigma)
         estimates = repeated_estimates(submission.gaussian_pg_estimate, case, sigma, 500, range(20))
         verdict = within_five_sigma(estimates, _exact(case, sigma))
+        if verdict:
+            _name_the_pairing(estimates, case, sigma)
         assert not verdict, f"n = {n}, m = {m}, sigma = {sigma}: {verdict}"
 
 
