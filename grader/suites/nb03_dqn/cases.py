@@ -155,7 +155,14 @@ def as_targets(y, n: int) -> torch.Tensor:
 
 def as_loss(loss) -> torch.Tensor:
     """The loss a submission returned, validated (:func:`grader.suites.common.as_loss`): a finite scalar
-    tensor that carries a gradient."""
+    tensor that carries a gradient. A float or a vector is told here why it cannot be the loss (the
+    first loss of the course: its hints say more than the shared validator's)."""
+    if not isinstance(loss, torch.Tensor):
+        raise Hint(f"returned {type(loss).__name__}; expected a scalar torch tensor (not a float: "
+                   f"a float cannot be back-propagated)")
+    if loss.ndim != 0:
+        raise Hint(f"returned shape {tuple(loss.shape)}; expected a scalar: average the per-transition "
+                   f"losses over the batch")
     return common.as_loss(loss, no_grad_hint="the loss does not require grad, so no gradient can reach q_net: "
                                              "compute Q(s, a) outside torch.no_grad() and do not detach it")
 
