@@ -89,7 +89,7 @@ def learning_runs() -> None:
     from course.ddpg import train_ddpg
     from course.dqn import DQN_LOOP, train_dqn
     from course.td3 import train_td3
-    from grader.suites.nb06_ddpg.batches import PENDULUM, pendulum_loop
+    from grader.suites.continuous import PENDULUM, pendulum_loop
     from solutions import nb06_ddpg
 
     runs = {

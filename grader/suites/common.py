@@ -1,5 +1,7 @@
-"""Shared by every suite: the validators (what a returned answer must be before any property of it counts)
-and the learning checks' helpers."""
+"""Shared by every suite: the validators (what a returned answer must be before any property of it counts),
+the comparison of tensors, and the learning checks' helpers. The cases several suites build (real
+continuous-control batches, networks, the Pendulum budget) are in :mod:`grader.suites.continuous`; each
+suite's own cases are in its ``cases.py``."""
 
 from __future__ import annotations
 
@@ -17,14 +19,54 @@ def as_finite(x: torch.Tensor, what: str) -> torch.Tensor:
     return x
 
 
-def as_loss(loss) -> torch.Tensor:
-    """A returned loss, validated: a scalar tensor (a mean over the batch), finite."""
+def as_loss(loss, no_grad_hint: str | None = None) -> torch.Tensor:
+    """A returned loss, validated: a scalar tensor (a mean over the batch), finite; and, when
+    ``no_grad_hint`` is given, one that requires grad (else that hint says why it must)."""
     if not isinstance(loss, torch.Tensor) or loss.dim() != 0:
         shape = tuple(loss.shape) if isinstance(loss, torch.Tensor) else type(loss).__name__
         raise Hint(f"returned {shape}; expected a scalar tensor (a mean over the batch)")
-    if not torch.isfinite(loss):
-        raise Hint("the loss is nan or inf")
+    as_finite(loss, "the loss")
+    if no_grad_hint is not None and not loss.requires_grad:
+        raise Hint(no_grad_hint)
     return loss
+
+
+def check_float32(x, what: str) -> None:
+    """The dtype rule, the same in every suite: where a docstring specifies a float32 tensor, a float64
+    tensor (or a Python float, a NumPy array) is a failed check of its own -- the value checks convert
+    and compare it, so one wrong dtype costs that check and nothing else."""
+    if not isinstance(x, torch.Tensor):
+        raise Hint(f"{what}: returned {type(x).__name__}; the docstring asks for a float32 torch tensor (a Python "
+                   "float or a NumPy array is not one: build the result with torch operations)")
+    if x.dtype != torch.float32:
+        raise Hint(f"{what}: dtype {x.dtype}; the docstring asks for float32, the dtype of the inputs (a float64 "
+                   "tensor comes from a NumPy array, torch.tensor(list of floats, dtype=torch.float64) or a "
+                   "float64 constant in the computation: keep it in float32, or end with .float())")
+
+
+def check_no_graph(x, what: str, why: str) -> None:
+    """``x``, a returned tensor (or several) computed from inputs that require grad, must carry no gradient
+    history: what it holds are fixed numbers (``why`` says for what)."""
+    for y in (x if isinstance(x, (tuple, list)) else (x,)):
+        if isinstance(y, torch.Tensor) and y.requires_grad:
+            raise Hint(f"{what} requires grad: its inputs came with requires_grad=True, as they do in training, and "
+                       f"your result kept their graph. {why} (compute it under torch.no_grad(), or detach "
+                       "the inputs you use)")
+
+
+def cloned(case: tuple) -> tuple:
+    """A NamedTuple of tensors (a suite's ``Case``) with every field cloned."""
+    return type(case)(*(x.clone() for x in case))
+
+
+def assert_close(actual: torch.Tensor, expected, rtol: float = 1e-5, atol: float = 1e-5) -> None:
+    """``torch.allclose`` with the shapes checked (torch.testing.assert_close imports
+    torch.distributed on its first call: seconds, on a busy machine). The suites whose values are
+    sums of many rewards (04's reward-to-go, 09's advantages) pass ``atol=1e-4``."""
+    expected = torch.as_tensor(expected, dtype=actual.dtype)
+    assert actual.shape == expected.shape, f"shape {tuple(actual.shape)}, expected {tuple(expected.shape)}"
+    if not torch.allclose(actual, expected, rtol=rtol, atol=atol):
+        raise AssertionError(f"max abs difference {(actual - expected).abs().max().item():.3g}")
 
 
 def check_follows_target(y: torch.Tensor, y_other: torch.Tensor, batch: Batch, hint: str) -> None:

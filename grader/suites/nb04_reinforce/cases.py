@@ -12,7 +12,7 @@ flat batch. Pendulum never terminates: its batches get terminations set by hand.
 from __future__ import annotations
 
 from dataclasses import replace
-from functools import cache
+from functools import cache, partial
 from typing import NamedTuple
 
 import torch
@@ -22,7 +22,8 @@ from course.reinforce import (REINFORCE_LOOP, EpisodeBatch, ReinforceAgent, Rein
                               train_reinforce)
 from course.rollout import EnvState, Rollout, RolloutBuffer, collect, make_vector_env
 from grader.checks import Hint
-from grader.suites.common import as_loss, majority_learns  # noqa: F401  (as_loss: the tests import it from here)
+from grader.suites import common
+from grader.suites.common import as_loss, cloned, majority_learns  # noqa: F401  (as_loss: the tests import it from here)
 
 CARTPOLE, PENDULUM = "CartPole-v1", "Pendulum-v1"
 TIME_LIMIT = {CARTPOLE: 23, PENDULUM: 15}  # short: truncations inside every batch
@@ -37,7 +38,7 @@ class Case(NamedTuple):
     next_values: torch.Tensor
 
     def clone(self) -> Case:
-        return Case(*(x.clone() for x in self))
+        return cloned(self)
 
 
 def hand_batch() -> Case:
@@ -100,22 +101,21 @@ def episode_ends(case: Case) -> list[int]:
 
 
 def as_vector(x, n: int, what: str) -> torch.Tensor:
-    """A returned (n,) float32 tensor, finite; otherwise a Hint that says what it is."""
+    """A returned (n,) float tensor, finite, as float32; otherwise a Hint that says what it is. (A float64
+    tensor passes here: the dtype the docstring asks for is a check of its own, common.check_float32.)"""
     if not isinstance(x, torch.Tensor):
         raise Hint(f"{what}: returned {type(x).__name__}; expected a torch.Tensor of shape (B,) = ({n},)")
     if x.shape != (n,):
         raise Hint(f"{what}: shape {tuple(x.shape)}; expected (B,) = ({n},), one number per step")
-    if x.dtype != torch.float32:
+    if not x.dtype.is_floating_point:
         raise Hint(f"{what}: dtype {x.dtype}; expected torch.float32, like the batch")
     if not torch.isfinite(x).all():
         raise Hint(f"{what} contains nan or inf")
-    return x
+    return x.float()
 
 
-def assert_close(actual: torch.Tensor, expected, rtol: float = 1e-5, atol: float = 1e-4) -> None:
-    expected = torch.as_tensor(expected, dtype=actual.dtype)
-    if not torch.allclose(actual, expected, rtol=rtol, atol=atol):
-        raise AssertionError(f"max abs difference {(actual - expected).abs().max().item():.3g}")
+# Sums of many rewards: an absolute tolerance of 1e-4 (float32 rounding), the shared default otherwise.
+assert_close = partial(common.assert_close, atol=1e-4)
 
 
 def describe(actual: torch.Tensor, expected: torch.Tensor) -> str:

@@ -24,6 +24,7 @@ from course.envs import make_env
 from course.networks import QNetwork
 from course.replay import Batch, ReplayBuffer
 from grader.checks import Hint
+from grader.suites import common
 from grader.suites.common import as_finite, check_follows_target  # noqa: F401 -- as_finite re-exported
 from grader.testnets import Recording, TableQ  # noqa: F401 -- re-exported for the checks
 
@@ -140,29 +141,30 @@ def check_bootstrap_mask(y: torch.Tensor, expected: torch.Tensor, batch: Batch) 
 # --------------------------------------------------------------------------- what a submission returned
 
 def as_targets(y, n: int) -> torch.Tensor:
-    """The targets a submission returned, validated: a (n,) float32 tensor (detached copy)."""
+    """The targets a submission returned, validated: a (n,) float tensor (a detached float32 copy). (A float64
+    target passes here: the float32 the docstring asks for is a check of its own, test_float32.)"""
     if not isinstance(y, torch.Tensor):
         raise Hint(f"returned {type(y).__name__}; expected a torch tensor of shape ({n},)")
     if tuple(y.shape) != (n,):
         raise Hint(f"returned shape {tuple(y.shape)}; expected ({n},), one target per transition "
                    f"(a max or gather that keeps a dimension of size 1 broadcasts against (B,) tensors)")
-    if y.dtype != torch.float32:
+    if not y.dtype.is_floating_point:
         raise Hint(f"returned dtype {y.dtype}; expected float32, like the batch's rewards")
-    return y.detach().clone()
+    return y.detach().float().clone()
 
 
 def as_loss(loss) -> torch.Tensor:
-    """The loss a submission returned, validated: a scalar tensor that carries a gradient."""
+    """The loss a submission returned, validated (:func:`grader.suites.common.as_loss`): a finite scalar
+    tensor that carries a gradient. A float or a vector is told here why it cannot be the loss (the
+    first loss of the course: its hints say more than the shared validator's)."""
     if not isinstance(loss, torch.Tensor):
         raise Hint(f"returned {type(loss).__name__}; expected a scalar torch tensor (not a float: "
                    f"a float cannot be back-propagated)")
     if loss.ndim != 0:
         raise Hint(f"returned shape {tuple(loss.shape)}; expected a scalar: average the per-transition "
                    f"losses over the batch")
-    if not loss.requires_grad:
-        raise Hint("the loss does not require grad, so no gradient can reach q_net: compute Q(s, a) "
-                   "outside torch.no_grad() and do not detach it")
-    return loss
+    return common.as_loss(loss, no_grad_hint="the loss does not require grad, so no gradient can reach q_net: "
+                                             "compute Q(s, a) outside torch.no_grad() and do not detach it")
 
 
 def as_probs_weights(out, n: int) -> tuple[np.ndarray, np.ndarray]:
