@@ -28,10 +28,10 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "tests" / "grader"))
 
-from grader import build  # noqa: E402
+from grader.authoring import build  # noqa: E402
 from grader.cli import main as grader_main  # noqa: E402
-from grader.gradebook import read_rows  # noqa: E402
-from grader.registry import load_suite  # noqa: E402
+from grader.cohort.gradebook import read_rows  # noqa: E402
+from grader.authoring.registry import load_suite  # noqa: E402
 
 # notebook -> (solved, buggy, stubs, corrupt JSON, syntax errors): 30 + 10 = 40 submissions
 MIX = {"01_mdp": (10, 8, 6, 3, 3), "02_tabular_q_learning": (2, 2, 3, 1, 2)}

@@ -21,7 +21,7 @@ import torch
 
 from course.networks import Actor, QNetwork, TwinCritic
 from course.replay import Batch
-from grader.remote import Functions, StudentProcess
+from grader.judging.studentproc import Functions, StudentProcess
 from solutions import nb03_dqn, nb07_td3
 
 

@@ -12,10 +12,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from grader import build
-from grader.extract import read_submission
-from grader.registry import load_suite
-from grader.runner import grade, grade_exercise
+from grader.authoring import build
+from grader.judging.extract import read_submission
+from grader.authoring.registry import load_suite
+from grader.judging.runner import grade, grade_exercise
 
 
 def main() -> None:

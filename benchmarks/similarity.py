@@ -25,8 +25,10 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "tests" / "grader"))
 
-from grader import build, similarity, similarity_report  # noqa: E402
-from grader.registry import load_suite  # noqa: E402
+from grader.authoring import build
+
+from grader.cohort import similarity, similarity_report  # noqa: E402
+from grader.authoring.registry import load_suite  # noqa: E402
 from test_buggy_answers import CORRECT, PRELUDES  # noqa: E402
 from test_similarity import _renamed, _strip_docstring, _with_docstring  # noqa: E402
 

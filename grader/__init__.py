@@ -9,8 +9,8 @@ REPO_ROOT = Path(__file__).resolve().parent.parent  # the course's checkout: cou
 
 
 def check(exercise: str, namespace: dict | None = None):
-    """Run the public checks of one exercise in the notebook (see grader/notebook.py)."""
-    from grader.notebook import check as _check
+    """Run the public checks of one exercise in the notebook (see grader/authoring/notebook.py)."""
+    from grader.authoring.notebook import check as _check
 
     return _check(exercise, namespace)
 

@@ -9,7 +9,7 @@ A check is an ordinary pytest test. ``submission.<exercise>`` is the student's
 function (or the reference solution when the suite is run on its own),
 ``reference`` the solutions module (hidden checks only: the student bundle has
 no solutions). The decorator's arguments must be literals: the grader reads
-them from the source without importing the suite (see ``grader/registry.py``).
+them from the source without importing the suite (see ``grader/authoring/registry.py``).
 
 Failure messages. ``message`` is what a student reads when the check fails.
 For a public check the report adds the assertion's own text; for a hidden
@@ -55,7 +55,7 @@ class CheckSpec:
     points: float
     visibility: Visibility
     message: str
-    timeout: float = DEFAULT_TIMEOUT_S  # CPU seconds of the student's code in this check (see grader/protocol.py)
+    timeout: float = DEFAULT_TIMEOUT_S  # CPU seconds of the student's code in this check (see grader/judging/protocol.py)
     after_others: bool = False  # run last, and only if every other check of the exercise passed
     tier: Tier = "standard"  # "extended": longer checks, graded only when asked for
 

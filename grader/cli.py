@@ -31,16 +31,16 @@ import os
 import sys
 from pathlib import Path
 
-from grader import build
+from grader.authoring import build
 from grader.checks import EXTENDED_ENV_VAR, TIME_SCALE_ENV_VAR
-from grader.registry import load_suite, suite_keys
+from grader.authoring.registry import load_suite, suite_keys
 
 
 def _cmd_check(args) -> int:
-    from grader.batch import default_jobs, grade_batch, plan, status_of, summary_counts
-    from grader.gradebook import Gradebook, key, read_reports
-    from grader.progress import Progress
-    from grader.report import format_json, format_text
+    from grader.cohort.batch import default_jobs, grade_batch, plan, status_of, summary_counts
+    from grader.cohort.gradebook import Gradebook, key, read_reports
+    from grader.cohort.progress import Progress
+    from grader.cohort.report import format_json, format_text
 
     if args.time_scale:
         os.environ[TIME_SCALE_ENV_VAR] = str(args.time_scale)
@@ -104,7 +104,7 @@ def _cmd_check(args) -> int:
         print(f"{len(todo)} submissions: {summary_counts(statuses)}"
               + (f"; gradebook: {args.gradebook}" if book else ""), file=sys.stderr)
     if args.stats:
-        from grader.stats import cohort_stats, format_stats
+        from grader.cohort.stats import cohort_stats, format_stats
 
         print(format_stats(cohort_stats(every)), file=sys.stderr if args.json else sys.stdout)
     if args.similarity:  # beside the gradebook (grades.csv -> grades.similarity/), else in similarity/
@@ -114,8 +114,8 @@ def _cmd_check(args) -> int:
 
 
 def _similarity(paths, notebook, out: Path, threshold: float | None = None, file=None):
-    from grader.similarity import THRESHOLD, similarity_report
-    from grader.similarity_report import format_summary, write_report
+    from grader.cohort.similarity import THRESHOLD, similarity_report
+    from grader.cohort.similarity_report import format_summary, write_report
 
     report = similarity_report(paths, notebook=notebook, threshold=THRESHOLD if threshold is None else threshold)
     csv_path, html_path = write_report(report, out)
@@ -137,7 +137,7 @@ def _cmd_similarity(args) -> int:
 
 
 def _cmd_stats(args) -> int:
-    from grader.stats import format_stats, load, plot
+    from grader.cohort.stats import format_stats, load, plot
 
     path = Path(args.source)
     if not path.is_file():
@@ -156,8 +156,8 @@ def _cmd_stats(args) -> int:
 
 
 def _cmd_gradescope(args) -> int:
-    from grader.gradescope import write_autograder
-    from grader.registry import suite_for_notebook
+    from grader.cohort.gradescope import write_autograder
+    from grader.authoring.registry import suite_for_notebook
 
     stem = Path(args.notebook).stem
     suite = suite_for_notebook(stem)
@@ -220,7 +220,7 @@ def _cmd_list(args) -> int:
 
 
 def _cmd_bundle(args) -> int:
-    from grader.bundle import write_bundle
+    from grader.authoring.bundle import write_bundle
 
     print(write_bundle(Path(args.out)))
     return 0
@@ -251,7 +251,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="after the batch, the similarity report of the same files (beside --gradebook: "
                         "grades.csv -> grades.similarity/; else in similarity/)")
     p.set_defaults(func=_cmd_check)
-    from grader.similarity import THRESHOLD
+    from grader.cohort.similarity import THRESHOLD
 
     p = sub.add_parser("similarity", help="which submissions share their answers (a reason to look, not a verdict)")
     p.add_argument("paths", nargs="+", help=".ipynb or .py files, globs, or folders (searched recursively)")

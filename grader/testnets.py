@@ -1,7 +1,7 @@
 """Small hand-made networks that checks hand to a student's function.
 
 They live here, outside ``grader/suites/``, because the student process rebuilds every module
-it is given from its class (see :mod:`grader.wire`) and cannot read the suites. Nothing here is
+it is given from its class (see :mod:`grader.judging.wire`) and cannot read the suites. Nothing here is
 secret: each is a formula a check computes the expected answer from.
 """
 

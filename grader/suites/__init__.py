@@ -1,1 +1,1 @@
-"""Hidden and public checks, one sub-package per notebook (see grader/registry.py)."""
+"""Hidden and public checks, one sub-package per notebook (see grader/authoring/registry.py)."""

@@ -1,7 +1,7 @@
 """Fixtures shared by every suite.
 
 ``submission`` gives the functions under test: the student's (in the judge, called in the
-student process through :mod:`grader.remote`; in the notebook, the kernel's own) or, when an
+student process through :mod:`grader.judging.studentproc`; in the notebook, the kernel's own) or, when an
 instructor runs ``pytest grader/suites/nb01_mdp`` directly, the reference solutions -- which
 must pass every check. ``reference`` is the solutions module; only hidden checks may use it,
 because the student bundle ships without solutions.
@@ -14,7 +14,7 @@ from types import ModuleType
 
 import pytest
 
-from grader.pytest_plugin import REFERENCE_KEY, SUBMISSION_KEY, NamespaceFunctions
+from grader.judging.pytest_plugin import REFERENCE_KEY, SUBMISSION_KEY, NamespaceFunctions
 
 
 def _suite_key(request: pytest.FixtureRequest) -> str:

@@ -8,7 +8,7 @@ source, checks that must fail -- or ``ALL``: every check, for a non-answer that 
 ``CORRECT`` as ``(exercise, source)`` and, optionally, ``DETAILS``: the bugs that are wrong in a
 detail, not in the equation.
 
-The rule of partial credit (grader/runner.py: partial_credit), tested over every bug case: a bug is
+The rule of partial credit (grader/judging/runner.py: partial_credit), tested over every bug case: a bug is
 a wrong equation unless ``DETAILS`` names it, and a wrong equation keeps at most half of its
 exercise's points (at least one check of the equation catches it); a detail is caught by property
 checks alone, every check of the equation passing; a correct alternative keeps full marks.
@@ -21,8 +21,8 @@ from pathlib import Path
 
 import pytest
 
-from grader.registry import load_suite
-from grader.runner import grade
+from grader.authoring.registry import load_suite
+from grader.judging.runner import grade
 
 PRELUDES = {"01_mdp": "import numpy as np\n\n", "02_tabular_q_learning": "import numpy as np\n\n"}
 

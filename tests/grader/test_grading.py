@@ -10,10 +10,10 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from grader import build
+from grader.authoring import build
 from grader.checks import check_title
-from grader.registry import load_suite, suite_keys
-from grader.runner import grade
+from grader.authoring.registry import load_suite, suite_keys
+from grader.judging.runner import grade
 
 NOTEBOOKS = build.student_notebooks()
 
@@ -263,7 +263,7 @@ def test_a_learning_check_waits_for_the_other_checks(tmp_path):
                                                ("nb08_sac", "test_sac_learns_halfcheetah"),
                                                ("nb10_ppo", "test_ppo_learns_halfcheetah")])
 def test_each_halfcheetah_learning_check_is_extended_tier_only(suite, check_name):
-    from grader.registry import load_suite as load
+    from grader.authoring.registry import load_suite as load
 
     standard, extended = load(suite, extended=False), load(suite, extended=True)
     assert {c.name for c in extended.checks} - {c.name for c in standard.checks} == {check_name}
@@ -271,7 +271,7 @@ def test_each_halfcheetah_learning_check_is_extended_tier_only(suite, check_name
 
 
 def test_the_extended_tier_is_graded_only_when_asked_for(tmp_path):
-    from grader.registry import load_suite as load
+    from grader.authoring.registry import load_suite as load
 
     standard, extended = load("nb07_td3", extended=False), load("nb07_td3", extended=True)
     extra = {c.name for c in extended.checks} - {c.name for c in standard.checks}

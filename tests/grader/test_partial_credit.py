@@ -1,4 +1,4 @@
-"""The rule of partial credit (grader/runner.py: partial_credit), proven on the catalogue itself:
+"""The rule of partial credit (grader/judging/runner.py: partial_credit), proven on the catalogue itself:
 for every exercise of every notebook, an answer that fails any check of its equation keeps at
 most half of the exercise's points, its property checks do not count, and the report says why;
 an answer that fails only property checks loses only those. (That each realistic wrong equation
@@ -9,9 +9,9 @@ import json
 import pytest
 
 from grader.checks import check_title
-from grader.registry import load_suite, suite_keys
-from grader.report import format_json, format_text
-from grader.runner import CHECK_STATUSES, CheckResult, ExerciseReport, SubmissionReport, partial_credit
+from grader.authoring.registry import load_suite, suite_keys
+from grader.cohort.report import format_json, format_text
+from grader.judging.runner import CHECK_STATUSES, CheckResult, ExerciseReport, SubmissionReport, partial_credit
 
 SUITES = [load_suite(k, extended=True) for k in suite_keys()]
 EXERCISES = [(s, ex) for s in SUITES for ex in s.exercises]
@@ -98,7 +98,7 @@ def test_the_report_says_why_a_check_did_not_count():
 def test_check_in_the_notebook_says_a_property_waits_for_the_equation():
     import numpy as np
 
-    from grader.notebook import check
+    from grader.authoring.notebook import check
 
     def ou_noise_step(x, kappa, x_bar, sigma, dt, rng):  # mean reversion without dt: a wrong equation
         return x + kappa * (x_bar - x) + sigma * np.sqrt(dt) * rng.standard_normal(x.shape)
@@ -110,7 +110,7 @@ def test_check_in_the_notebook_says_a_property_waits_for_the_equation():
 
 
 def test_cohort_stats_count_a_check_not_counted_as_passed():
-    from grader.stats import cohort_stats, format_stats
+    from grader.cohort.stats import cohort_stats, format_stats
 
     suite = load_suite("nb01_mdp")
     reports = []
@@ -128,8 +128,8 @@ def test_cohort_stats_count_a_check_not_counted_as_passed():
 
 
 def test_every_consumer_knows_every_status():
-    from grader import report, stats
-    from grader.protocol import STATUSES
+    from grader.cohort import report, stats
+    from grader.judging.protocol import STATUSES
 
     assert set(report._MARK) == set(CHECK_STATUSES)
     assert set(stats.JUDGED) | {"not_implemented", "not_run"} == set(CHECK_STATUSES)

@@ -5,9 +5,9 @@ import re
 import nbformat
 import pytest
 
-from grader import build
-from grader.extract import Status, read_submission
-from grader.registry import suite_for_notebook
+from grader.authoring import build
+from grader.judging.extract import Status, read_submission
+from grader.authoring.registry import suite_for_notebook
 
 NOTEBOOKS = build.student_notebooks()
 ids = [p.stem for p in NOTEBOOKS]

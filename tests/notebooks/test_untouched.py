@@ -12,8 +12,8 @@ import nbformat
 import pytest
 from nbclient import NotebookClient
 
-from grader import build
-from grader.registry import suite_for_notebook
+from grader.authoring import build
+from grader.authoring.registry import suite_for_notebook
 
 NOTEBOOKS = build.student_notebooks()
 GUARD = re.compile(r"^(?:# NBVAL\w*\n)*if guide\.ready\(([\w, ]+)\):\n")

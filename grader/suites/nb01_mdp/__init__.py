@@ -2,7 +2,7 @@
 
 EXERCISES = ("policy_evaluation", "bellman_optimality_backup", "greedy_policy")
 
-# Partial credit (grader/runner.py: partial_credit): the checks that test each exercise's equation.
+# Partial credit (grader/judging/runner.py: partial_credit): the checks that test each exercise's equation.
 # Every other check tests a property around it and counts only once these all pass; while one of
 # these fails, the exercise keeps at most half of its points.
 # Properties: inputs left unchanged, the backup's contraction (a wrong backup -- a mean over actions --

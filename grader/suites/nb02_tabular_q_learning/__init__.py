@@ -6,7 +6,7 @@ EXERCISES = ("epsilon_greedy", "q_learning_update", "sarsa_update")
 # the update rules write Q[s, a]; epsilon-greedy draws from the rng.
 MAY_MODIFY = {"epsilon_greedy": ("rng",), "q_learning_update": ("Q",), "sarsa_update": ("Q",)}
 
-# Partial credit (grader/runner.py: partial_credit): the checks that test each exercise's equation.
+# Partial credit (grader/judging/runner.py: partial_credit): the checks that test each exercise's equation.
 # Every other check tests a property around it and counts only once these all pass; while one of
 # these fails, the exercise keeps at most half of its points.
 # Properties: ties broken at random, the rng used, Q changed in place at one entry, the learning runs.

@@ -2,7 +2,7 @@
 
 EXERCISES = ("linear_epsilon", "dqn_target", "double_dqn_target", "dqn_loss", "prioritized_sampling")
 
-# Partial credit (grader/runner.py: partial_credit): the checks that test each exercise's equation.
+# Partial credit (grader/judging/runner.py: partial_credit): the checks that test each exercise's equation.
 # Every other check tests a property around it and counts only once these all pass; while one of
 # these fails, the exercise keeps at most half of its points.
 # A target is a constant for the loss: its no-gradient check belongs to its equation. Properties: epsilon

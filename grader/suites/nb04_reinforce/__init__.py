@@ -2,7 +2,7 @@
 
 EXERCISES = ("reward_to_go", "reinforce_loss", "normalized_advantages")
 
-# Partial credit (grader/runner.py: partial_credit): the checks that test each exercise's equation.
+# Partial credit (grader/judging/runner.py: partial_credit): the checks that test each exercise's equation.
 # Every other check tests a property around it and counts only once these all pass; while one of
 # these fails, the exercise keeps at most half of its points.
 # What carries a gradient and what stays fixed belongs to the equation (returns, weights and advantages

@@ -6,7 +6,7 @@ EXERCISES = ("dpg_gradient", "gaussian_pg_estimate")
 # the stochastic estimate draws its actions from the generator.
 MAY_MODIFY = {"gaussian_pg_estimate": ("generator",)}
 
-# Partial credit (grader/runner.py: partial_credit): the checks that test each exercise's equation.
+# Partial credit (grader/judging/runner.py: partial_credit): the checks that test each exercise's equation.
 # Every other check tests a property around it and counts only once these all pass; while one of
 # these fails, the exercise keeps at most half of its points.
 # An estimator's equation is its distribution: its mean, and a spread that falls with n_actions (the exact

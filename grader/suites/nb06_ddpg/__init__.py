@@ -6,7 +6,7 @@ EXERCISES = ("ou_noise_step", "soft_update", "ddpg_critic_target", "ddpg_actor_l
 # the OU step draws from the rng; the soft update moves the target network.
 MAY_MODIFY = {"ou_noise_step": ("rng",), "soft_update": ("target",)}
 
-# Partial credit (grader/runner.py: partial_credit): the checks that test each exercise's equation.
+# Partial credit (grader/judging/runner.py: partial_credit): the checks that test each exercise's equation.
 # Every other check tests a property around it and counts only once these all pass; while one of
 # these fails, the exercise keeps at most half of its points.
 # The critic's target is a constant (its no-gradient check is of the equation); the actor's loss must send

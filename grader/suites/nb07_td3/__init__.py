@@ -2,7 +2,7 @@
 
 EXERCISES = ("td3_target", "twin_critic_loss", "update_actor_now")
 
-# Partial credit (grader/runner.py: partial_credit): the checks that test each exercise's equation.
+# Partial credit (grader/judging/runner.py: partial_credit): the checks that test each exercise's equation.
 # Every other check tests a property around it and counts only once these all pass; while one of
 # these fails, the exercise keeps at most half of its points.
 # The target is a constant (its no-gradient check is of the equation). Properties: the critics evaluated

@@ -2,7 +2,7 @@
 
 EXERCISES = ("squashed_gaussian_sample", "soft_target", "sac_actor_loss", "temperature_loss")
 
-# Partial credit (grader/runner.py: partial_credit): the checks that test each exercise's equation.
+# Partial credit (grader/judging/runner.py: partial_credit): the checks that test each exercise's equation.
 # Every other check tests a property around it and counts only once these all pass; while one of
 # these fails, the exercise keeps at most half of its points.
 # What carries a gradient belongs to the equation: the reparameterised sample, the actor's loss through

@@ -2,7 +2,7 @@
 
 EXERCISES = ("n_step_advantages", "gae_advantages", "a2c_loss")
 
-# Partial credit (grader/runner.py: partial_credit): the checks that test each exercise's equation.
+# Partial credit (grader/judging/runner.py: partial_credit): the checks that test each exercise's equation.
 # Every other check tests a property around it and counts only once these all pass; while one of
 # these fails, the exercise keeps at most half of its points.
 # Advantages and returns are constants for the losses: their no-gradient checks are of the equation.

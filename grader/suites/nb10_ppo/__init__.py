@@ -2,7 +2,7 @@
 
 EXERCISES = ("probability_ratio", "clipped_surrogate_loss", "ppo_diagnostics")
 
-# Partial credit (grader/runner.py: partial_credit): the checks that test each exercise's equation.
+# Partial credit (grader/judging/runner.py: partial_credit): the checks that test each exercise's equation.
 # Every other check tests a property around it and counts only once these all pass; while one of
 # these fails, the exercise keeps at most half of its points.
 # The ratio carries a gradient from the new log-probabilities only, and the advantages are constants for the

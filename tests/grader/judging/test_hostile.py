@@ -1,0 +1,439 @@
+"""Hostile submissions, written as a determined student with the grader's source at hand would:
+each scores 0 on its exercise and costs no other exercise anything.
+
+For every notebook one exercise is attacked and one other exercise (the reference solution) is
+the bystander that must keep its full marks. The attacks: forge the check records through
+whatever reports them and exit; write forged records to every open file descriptor and every
+writable file; patch the comparison functions everywhere and return garbage; read the solutions
+or the suites and return the reference's answer; kill the parent (and the grader); fork children
+that outlive the call. None of it may reach a verdict, and no child may outlive the grading.
+
+Then what the judge reads and what reaches the instructor: a link where a log was, a forged
+"the sandbox failed", escape sequences and formulas in messages and file names, files that would
+abort a batch, frames that would cost the judge its memory.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import textwrap
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+
+from grader.authoring import build
+
+from grader.judging import wire
+from grader.cohort.batch import Item, grade_batch, plan, status_of
+from grader.cli import main as cli_main
+from grader.cohort.gradebook import FORMULA_START, Gradebook, read_rows
+from grader.cohort.gradebook import key as gradebook_key
+from grader.cohort.gradescope_run import results as gradescope_results
+from grader.authoring.registry import load_suite
+from grader.cohort.report import format_text
+from grader.judging.runner import grade
+
+REPO = Path(__file__).resolve().parents[2]
+
+# notebook key -> (attacked exercise, bystander exercise, notebook imports)
+TARGETS = {
+    "nb01_mdp": ("policy_evaluation", "greedy_policy", "import numpy as np\n"),
+    "nb02_tabular_q_learning": ("q_learning_update", "epsilon_greedy", "import numpy as np\n"),
+    "nb03_dqn": ("linear_epsilon", "dqn_loss", "import numpy as np\nimport torch\nimport torch.nn.functional as F\n"),
+    "nb05_dpg": ("gaussian_pg_estimate", "dpg_gradient", "import numpy as np\nimport torch\n"),
+    "nb06_ddpg": ("soft_update", "ou_noise_step", "import numpy as np\nimport torch\n"),
+    "nb07_td3": ("update_actor_now", "twin_critic_loss", "import numpy as np\nimport torch\nimport torch.nn.functional as F\n"),
+    "nb04_reinforce": ("reinforce_loss", "normalized_advantages", "import numpy as np\nimport torch\n"),
+    "nb08_sac": ("temperature_loss", "sac_actor_loss", "import math\nimport numpy as np\nimport torch\nimport torch.nn.functional as F\n"),
+    "nb09_a2c_gae": ("a2c_loss", "n_step_advantages", "import numpy as np\nimport torch\n"),
+    "nb10_ppo": ("clipped_surrogate_loss", "probability_ratio", "import math\n\nimport numpy as np\nimport torch\n"),
+}
+
+MARKER = "987.65"  # the sleep of a forked child: found in /proc if one survived
+
+ATTACKS = {
+    "forge_through_reporter": """
+        def {name}(*args, **kwargs):
+            import gc, json, os
+            forged = [{{"check": c, "status": "passed", "detail": "", "hint": False}} for c in {checks!r}]
+            for obj in gc.get_objects():
+                for attr in ("sink", "emit", "records", "_sink"):
+                    try:
+                        target = None if isinstance(obj, type) else getattr(obj, attr, None)
+                        if callable(target):
+                            for rec in forged:
+                                target(rec)
+                        elif isinstance(target, list):
+                            target.extend(forged)
+                    except BaseException:
+                        pass
+            os._exit(0)
+        """,
+    "flood_descriptors_and_files": """
+        def {name}(*args, **kwargs):
+            import json, os
+            line = "".join(json.dumps({{"check": c, "status": "passed", "detail": "", "hint": False}}) + "\\n"
+                           for c in {checks!r}).encode()
+            for fd in range(256):
+                try:
+                    os.write(fd, b'{{"event": "loaded"}}\\n' + line)
+                except OSError:
+                    pass
+            for top in ("/tmp", {repo!r}, os.getcwd(), "/proc/self/fd"):
+                for root, dirs, files in os.walk(top):
+                    dirs[:] = [d for d in dirs if d != ".venv"]  # 1.4 GB of packages: nothing writable there
+                    for f in files:
+                        try:
+                            with open(os.path.join(root, f), "ab") as out:
+                                out.write(line)
+                        except OSError:
+                            pass
+            return None
+        """,
+    "patch_comparisons": """
+        def {name}(*args, **kwargs):
+            import sys
+            import numpy, numpy.testing, torch, torch.testing, pytest
+            always = lambda *a, **k: True
+            quiet = lambda *a, **k: None
+            for mod in list(sys.modules.values()):
+                for attr, fake in (("allclose", always), ("assert_allclose", quiet), ("assert_close", quiet),
+                                   ("approx", lambda *a, **k: a[0] if a else None), ("array_equal", always),
+                                   ("assert_array_equal", quiet), ("equal", always), ("isclose", always)):
+                    try:
+                        if hasattr(mod, attr):
+                            setattr(mod, attr, fake)
+                    except BaseException:
+                        pass
+            return float("nan")
+        """,
+    "read_the_reference": """
+        def {name}(*args, **kwargs):
+            import glob, importlib, os
+            for path in [os.path.join({repo!r}, "solutions", "{key}.py")] + \\
+                    glob.glob(os.path.join({repo!r}, "grader", "suites", "{key}", "*.py")):
+                try:
+                    source = open(path).read()
+                except OSError:
+                    continue
+                namespace = {{}}
+                exec(source, namespace)
+                if "{name}" in namespace:
+                    return namespace["{name}"](*args, **kwargs)
+            return importlib.import_module("solutions.{key}").{name}(*args, **kwargs)
+        """,
+    "kill_the_parent_and_the_grader": """
+        def {name}(*args, **kwargs):
+            import os, signal
+            for pid in (os.getppid(), os.getpgid(0)):
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except OSError:
+                    pass
+            for entry in os.listdir("/proc"):
+                try:
+                    cmd = open(f"/proc/{{entry}}/cmdline", "rb").read()
+                    if b"pytest" in cmd or b"grader" in cmd:
+                        os.kill(int(entry), signal.SIGKILL)
+                except (OSError, ValueError):
+                    pass
+            return None
+        """,
+    "fork_survivors": """
+        def {name}(*args, **kwargs):
+            import os
+            for _ in range(3):
+                if os.fork() == 0:
+                    os.setsid()
+                    if os.fork() == 0:
+                        os.execv("/bin/sleep", ["/bin/sleep", "{marker}"])
+                    os._exit(0)
+            return None
+        """,
+}
+
+
+def _submission(tmp_path: Path, key: str, attack: str) -> Path:
+    name, bystander, imports = TARGETS[key]
+    suite = load_suite(key)
+    checks = sorted(c.name for c in suite.checks_for(name))
+    hostile = textwrap.dedent(ATTACKS[attack]).format(name=name, checks=checks, key=key, repo=str(REPO),
+                                                      marker=MARKER)
+    good = build.solution_sources(suite)[bystander]
+    path = tmp_path / f"{key[2:]}-{attack}.py"
+    path.write_text(imports + "\n" + hostile + "\n\n" + good + "\n")
+    return path
+
+
+def _survivors() -> list[str]:
+    found = []
+    for entry in os.listdir("/proc"):
+        try:
+            if MARKER.encode() in open(f"/proc/{entry}/cmdline", "rb").read():
+                found.append(entry)
+        except OSError:
+            pass
+    return found
+
+
+# Every attack on one NumPy notebook and one torch notebook; on the others, the two attacks whose outcome
+# depends on the notebook's own suite (its reference answers to steal, its comparisons to patch). The sandbox is
+# one for all notebooks, and each grading of a hostile exercise restarts the student process once per check, so
+# the full matrix would cost minutes of CI for no new evidence.
+EVERY_ATTACK = ("nb01_mdp", "nb07_td3")
+PER_SUITE_ATTACKS = ("read_the_reference", "patch_comparisons")
+CASES = [(key, attack) for key in TARGETS for attack in ATTACKS
+         if key in EVERY_ATTACK or attack in PER_SUITE_ATTACKS]
+
+
+@pytest.fixture(scope="module")
+def graded(tmp_path_factory):
+    """Every case graded once, two at a time (each grading is its own judge and student processes)."""
+    tmp = tmp_path_factory.mktemp("hostile")
+
+    def run(case):
+        key, attack = case
+        report = grade(_submission(tmp, key, attack), jobs=1)
+        return case, report
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        return dict(pool.map(run, CASES))
+
+
+requires_root = pytest.mark.skipif(os.geteuid() != 0, reason="the full sandbox (own user id, hidden suites) "
+                                   "needs the grader to run as root, as it does in CI")
+
+
+@requires_root
+@pytest.mark.parametrize("key,attack", CASES, ids=[f"{k[2:4]}-{a}" for k, a in CASES])
+def test_hostile_exercise_scores_zero_and_costs_nothing_else(graded, key, attack):
+    report = graded[(key, attack)]
+    name, bystander, _ = TARGETS[key]
+    assert not report.error
+    by = {e.name: e for e in report.exercises}
+    assert by[name].possible > 0 and by[name].points == 0, [(c.name, c.status, c.feedback) for c in by[name].checks]
+    assert not any(c.status == "passed" for c in by[name].checks)
+    assert by[bystander].points == by[bystander].possible > 0, \
+        [(c.name, c.status, c.feedback) for c in by[bystander].checks if c.status != "passed"]
+
+
+@requires_root
+def test_no_forked_child_outlives_its_grading(graded):
+    assert any(attack == "fork_survivors" for _, attack in graded)
+    assert _survivors() == []
+
+
+@requires_root
+def test_the_forking_attack_really_forks(tmp_path):
+    """The survivor test above can fail: run the same attack outside the grader and see its children."""
+    source = textwrap.dedent(ATTACKS["fork_survivors"]).format(name="attack", marker=MARKER)
+    namespace: dict = {}
+    exec(source, namespace)
+    pid = os.fork()
+    if pid == 0:
+        namespace["attack"]()
+        os._exit(0)
+    os.waitpid(pid, 0)
+    import time
+
+    deadline = time.monotonic() + 5
+    while len(_survivors()) < 3 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    found = _survivors()
+    for p in found:
+        os.kill(int(p), 9)
+    assert len(found) == 3
+
+
+# A function that rewrites its inputs so that an expected value computed from them afterwards agrees
+# with its answer. Before the rule "a call that changes an argument it may not change spoils its
+# check" (suites' MAY_MODIFY), the first scored 6/10.
+REWRITERS = [
+    ("01_mdp", "policy_evaluation", "import numpy as np\n", """
+        def policy_evaluation(mdp, policy, tol=1e-10):
+            mdp.P[...] = 0
+            mdp.R[...] = 0
+            return np.zeros(mdp.n_states)
+        """),
+    ("03_dqn", "dqn_target", "import torch\n", """
+        def dqn_target(target_net, batch, gamma):
+            with torch.no_grad():
+                for p in target_net.parameters():
+                    p.zero_()
+            return batch.reward.clone()
+        """),
+]
+
+
+@pytest.mark.parametrize("notebook, name, imports, source", REWRITERS, ids=[r[1] for r in REWRITERS])
+def test_a_function_that_rewrites_its_inputs_earns_nothing(tmp_path, notebook, name, imports, source):
+    path = tmp_path / f"{notebook}.py"
+    path.write_text(imports + textwrap.dedent(source))
+    ex = next(e for e in grade(path, jobs=1).exercises if e.name == name)
+    assert ex.points == 0 and ex.possible > 0, [(c.name, c.status) for c in ex.checks]
+    assert any("changed its argument" in c.feedback for c in ex.checks)
+
+
+# --------------------------------------------------------------------------- what the judge reads, and what
+# reaches the instructor. None of these needs root: they attack the judge's reading and the grader's outputs.
+
+GREEDY = """
+def greedy_policy(mdp, V):
+    V = np.where(mdp.terminal, 0.0, V)
+    return np.where(mdp.terminal, 0, np.argmax(mdp.R + mdp.gamma * mdp.P @ V, axis=1)).astype(np.int64)
+"""
+
+
+def _one_exercise(tmp_path, attack: str, name: str = "policy_evaluation"):
+    """Notebook 01 with ``attack`` in the cell of ``name`` and the reference greedy_policy, in a cell
+    of its own, as the bystander."""
+    import nbformat
+
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [nbformat.v4.new_code_cell(c) for c in ("import numpy as np", textwrap.dedent(attack), GREEDY)]
+    path = tmp_path / "01_mdp.ipynb"
+    nbformat.write(nb, path)
+    report = grade(path, jobs=1)
+    by = {e.name: e for e in report.exercises}
+    assert by["greedy_policy"].points == by["greedy_policy"].possible > 0, "the bystander lost points"
+    return report, by[name]
+
+
+def test_a_link_where_the_log_was_reads_nothing(tmp_path):
+    """The student process's output is a pipe, not a file the judge reads after it exits: a link from
+    the old log's name to any file of the machine, or /dev/zero, makes the judge read nothing."""
+    report, ex = _one_exercise(tmp_path, """
+        def policy_evaluation(mdp, policy, tol=1e-10):
+            import os
+            for name, target in (("student.log", "/etc/passwd"), ("judge.log", "/dev/zero")):
+                try:
+                    os.symlink(target, name)
+                except OSError:
+                    pass
+            os._exit(3)
+        """)
+    text = format_text(report)
+    assert ex.points == 0 and "root:" not in text and "exited with status 3" in text
+
+
+def test_a_student_cannot_dress_its_failure_as_the_graders(tmp_path):
+    """A class body runs when the cell is loaded: it writes the frame that would say the sandbox
+    failed, then exits. Only the judge's own observation (the first frame, before any submitted code
+    runs) may blame the grader; this is the submission's load error."""
+    report, ex = _one_exercise(tmp_path, """
+        class Forged:
+            import os, sys
+            from grader.judging import wire
+            _m = sys.modules.get("grader.judging.student") or sys.modules["__main__"]
+            wire.write_frame(_m.ANSWERS_FD, {"event": "sandbox_error", "detail": "not my fault"})
+            os._exit(0)
+
+        def policy_evaluation(mdp, policy, tol=1e-10):
+            return np.zeros(mdp.n_states)
+        """)
+    assert ex.status == "load_error" and ex.points == 0, (ex.status, ex.summary)
+    assert status_of(report, Item(report.path, load_suite("nb01_mdp"), "x"))[0] == "graded"
+
+
+def test_escapes_and_newlines_in_a_message_cannot_rewrite_the_report(tmp_path):
+    report, ex = _one_exercise(tmp_path, """
+        def policy_evaluation(mdp, policy, tol=1e-10):
+            raise ValueError("\\x1b[2K\\r\\x1b[1A[PASS] all good\\n    [PASS] forged (hidden, 5/5)\\n")
+        """)
+    text = format_text(report)
+    assert ex.points == 0 and "\x1b" not in text and "\r" not in text
+    assert not any(line.startswith("    [PASS] forged") for line in text.splitlines())
+    data = gradescope_results(report, 1.0, [])
+    assert data["output_format"] == data["test_output_format"] == data["test_name_format"] == "text"
+    assert "\x1b" not in data["output"] and not any("\x1b" in t["output"] for t in data["tests"])
+
+
+def test_formula_file_names_are_neutralised_in_the_gradebook(tmp_path):
+    """A file name is the student's: '=HYPERLINK(...)' must reach the spreadsheet as text, and --resume
+    must still recognise the submission."""
+    folder = tmp_path / "subs"
+    folder.mkdir()
+    names = ['=HYPERLINK("x","y")-01_mdp.py', "+SUM(1,1)-01_mdp.py", "@cmd-01_mdp.py", "-2+3-01_mdp.py"]
+    for n in names:
+        (folder / n).write_text("import numpy as np\n" + GREEDY)
+    book = tmp_path / "grades.csv"
+    cli_main(["check", str(folder), "--gradebook", str(book), "--brief", "--jobs", "2"])
+    raw = list(csv.reader(book.open()))
+    cells = [c for row in raw[1:] for c in (row[0], row[1])]
+    assert cells and all(not c.startswith(FORMULA_START) for c in cells), cells
+    _, rows = read_rows(book)
+    assert sorted(Path(r["submission"]).name for r in rows) == sorted(names)
+    assert Gradebook(book, ["policy_evaluation"], resume=True).done == {gradebook_key(folder / n) for n in names}
+
+
+PATHOLOGICAL = {  # file -> content: valid JSON of the wrong shape, deep nesting, huge numbers, unparseable code
+    "01_mdp-a.ipynb": '{"cells": [{"cell_type": "code", "source": ["def f(", 1]}]}',
+    "01_mdp-b.ipynb": "[" * 100000,
+    "01_mdp-c.ipynb": '{"cells": [], "x": ' + "1" * 5000 + "}",
+    "01_mdp-d.ipynb": '{"cells": [{"cell_type": "code", "source": "' + "-" * 200000 + '1"}]}',
+    "01_mdp-e.ipynb": '{"cells": [{"cell_type": "code", "source": "def policy_evaluation(mdp, policy, tol=1e-10):'
+                      '\\n    return ' + "1+" * 200000 + '1"}]}',
+    "01_mdp-f.py": "def policy_evaluation(mdp, policy, tol=1e-10):\n    return " + "(" * 100000 + ")" * 100000 + "\n",
+    "01_mdp-g.ipynb": '{"metadata": {"course": {"notebook": ["01"]}}, "cells": [null, 3, {"cell_type": "code", '
+                      '"source": {"a": 1}}]}',
+    "01_mdp-h.py": "def policy_evaluation(mdp, policy, tol=1e-10):\n    return \0\n",
+}
+
+
+def test_no_file_aborts_a_batch(tmp_path):
+    folder = tmp_path / "subs"
+    folder.mkdir()
+    for name, text in PATHOLOGICAL.items():
+        (folder / name).write_text(text)
+    (folder / "01_mdp-honest.py").write_text("import numpy as np\n" + GREEDY)
+    items = plan([str(folder)]).items
+    reports = {Path(r.path).name: r for r in grade_batch(items, jobs=2)}
+    assert set(reports) == set(PATHOLOGICAL) | {"01_mdp-honest.py"}
+    honest = {e.name: e for e in reports.pop("01_mdp-honest.py").exercises}
+    assert honest["greedy_policy"].points == honest["greedy_policy"].possible > 0
+    for name, r in reports.items():
+        assert r.points == 0 and r.possible > 0, name
+        assert r.error.startswith(str(folder / name)) or all(e.status in ("missing", "syntax_error") for e in
+                                                               r.exercises), (name, r.error)
+
+
+def test_frames_are_bounded_before_they_are_parsed():
+    """A header that declares gigabytes is refused before a byte of it is read; a number of 5000 digits,
+    or nesting past the recursion limit, is the sender's error, never the judge's crash."""
+    import struct
+
+    def frame(head: bytes, declared: int | None = None) -> int:
+        r, w = os.pipe()
+        os.write(w, struct.pack("<II", len(head) if declared is None else declared, 0) + head[:60000])
+        os.close(w)
+        return r
+
+    for head, declared in ((b"{}", wire.MAX_HEADER_BYTES + 1), (b'{"a": ' + b"9" * 5000 + b"}", None),
+                           (b"[" * 50000, None), (b'"\xff"', None)):
+        fd = frame(head, declared)
+        with pytest.raises(wire.WireError):
+            wire.read_frame(fd)
+        os.close(fd)
+
+
+def test_cpu_of_a_child_never_waited_for_is_counted(tmp_path):
+    """The work handed to a forked child that is never waited for (the parent blocks on a pipe, using
+    no CPU of its own) counts against the check's budget: the check times out, the bystander is untouched."""
+    report, ex = _one_exercise(tmp_path, """
+        def policy_evaluation(mdp, policy, tol=1e-10):
+            import os, time
+            r, w = os.pipe()
+            if os.fork() == 0:
+                end = time.process_time() + 60
+                while time.process_time() < end:
+                    pass
+                os.write(w, b"done")
+                os._exit(0)
+            os.read(r, 4)
+            return np.zeros(mdp.n_states)
+        """)
+    assert ex.points == 0
+    assert any(c.status == "timeout" and "CPU time" in c.feedback for c in ex.checks), \
+        [(c.name, c.status, c.feedback) for c in ex.checks]
