@@ -21,7 +21,8 @@ import torch
 
 from course.networks import Actor, QNetwork, TwinCritic
 from course.replay import Batch
-from grader.judging.studentproc import Functions, StudentProcess
+from grader.judging.proxies import Functions
+from grader.judging.studentproc import StudentProcess
 from solutions import nb03_dqn, nb07_td3
 
 

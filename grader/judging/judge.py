@@ -14,7 +14,6 @@ comes back to it, to be killed).
 
 from __future__ import annotations
 
-import ctypes
 import importlib
 import inspect
 import json
@@ -24,14 +23,13 @@ import sys
 from pathlib import Path
 
 from grader.judging import protocol
+from grader.judging.spawn import PR_SET_CHILD_SUBREAPER, PR_SET_DUMPABLE, prctl
 
-PR_SET_DUMPABLE, PR_SET_CHILD_SUBREAPER = 4, 36
 
 
 def harden() -> None:
-    libc = ctypes.CDLL(None, use_errno=True)
-    libc.prctl(PR_SET_DUMPABLE, 0, 0, 0, 0)
-    libc.prctl(PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0)
+    prctl(PR_SET_DUMPABLE, 0)
+    prctl(PR_SET_CHILD_SUBREAPER, 1)
     resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
 
 
@@ -47,7 +45,8 @@ def main() -> None:
         records.write(json.dumps(rec) + "\n")
         records.flush()
 
-    from grader.judging.studentproc import Functions, StudentProcess
+    from grader.judging.proxies import Functions
+    from grader.judging.studentproc import StudentProcess
 
     if any("torch" in statement for statement in job.imports):
         import torch  # noqa: F401 -- imported once, here, for both processes (the fork below inherits it)

@@ -22,12 +22,10 @@ started or dies, judges start cold, as before.
 from __future__ import annotations
 
 import atexit
-import ctypes
 import json
 import os
 import select
 import shutil
-import signal
 import socket
 import subprocess
 import sys
@@ -35,9 +33,10 @@ import tempfile
 import threading
 import time
 
-PR_SET_DUMPABLE = 4
+from grader.judging.protocol import STARTUP_S
+from grader.judging.spawn import PR_SET_DUMPABLE, become, prctl
+
 MAX_MESSAGE = 1 << 16
-STARTUP_S = 120  # the server's imports, on a busy machine
 
 
 # --------------------------------------------------------------------------- the grader's side
@@ -123,7 +122,7 @@ class JudgeServer:
         self.codes: dict[int, int] = {}
         self.closed = False
         threading.Thread(target=self._read_statuses, args=(statuses,), daemon=True).start()
-        self.requests.settimeout(STARTUP_S)
+        self.requests.settimeout(STARTUP_S)  # the server's imports
         try:
             ready = self.requests.recv(16)  # the server sends b"ready" once its imports are made
         except OSError:
@@ -229,18 +228,15 @@ def served_judge(base_env: dict[str, str], cwd: str, env: dict[str, str]) -> Ser
 
 # --------------------------------------------------------------------------- the server
 
-def _prctl(option: int, value: int) -> None:
-    ctypes.CDLL(None, use_errno=True).prctl(option, value, 0, 0, 0)
-
-
 def serve(requests: socket.socket, statuses: socket.socket) -> None:
-    _prctl(PR_SET_DUMPABLE, 0)
+    prctl(PR_SET_DUMPABLE, 0)
     # What every judge imports before it forks the student process: public code only.
     import numpy  # noqa: F401
     import pytest  # noqa: F401
 
     import grader.judging.judge  # noqa: F401
     import grader.judging.pytest_plugin  # noqa: F401
+    import grader.judging.proxies  # noqa: F401
     import grader.judging.studentproc  # noqa: F401
     try:
         import gymnasium  # noqa: F401
@@ -293,18 +289,8 @@ def _be_judge(job: dict, stdin_r: int, stdout_w: int) -> None:
     """In the forked child: become what ``Popen([python, -m, grader.judging.judge], start_new_session=True)``
     would have started, then run the judge."""
     try:
-        os.setsid()
-        null = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(stdin_r, 0)
-        os.dup2(stdout_w, 1)
-        os.dup2(null, 2)
-        os.closerange(3, os.sysconf("SC_OPEN_MAX"))  # the server's channels among them
-        os.environ.clear()
-        os.environ.update(job["env"])
-        os.chdir(job["cwd"])
-        tempfile.tempdir = None  # TMPDIR is the judge's own now
-        sys.argv = ["grader.judging.judge"]
-        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        become(["grader.judging.judge"], job["env"], job["cwd"], stdin=stdin_r, stdout=stdout_w,
+               stderr=os.open(os.devnull, os.O_WRONLY), default_sigint=True)  # the server's channels closed
         from grader.judging import judge
 
         judge.main()

@@ -20,10 +20,10 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from grader import REPO_ROOT
 from grader.judging import protocol
 from grader.judging.judgeserver import ServedJudge, served_judge
 from grader.judging.reaper import kill_uid, uid_for_judge
+from grader.judging.spawn import child_env
 
 
 
@@ -74,14 +74,7 @@ def run_judge(suite_path: Path, exercise: str, source: str, imports: list[str], 
 
 
 def _judge_env(tmp: str) -> dict[str, str]:
-    keep = ("PATH", "LANG", "LC_ALL", "VIRTUAL_ENV", "COURSE_FAST", "MUJOCO_GL",
-            "OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE")  # the last two: machine-specific BLAS fixes
-    env = {k: v for k, v in os.environ.items() if k in keep}
-    env.update(PYTHONPATH=str(REPO_ROOT), HOME=tmp, TMPDIR=tmp, PYTHONDONTWRITEBYTECODE="1",
-               PYTEST_DISABLE_PLUGIN_AUTOLOAD="1", MPLBACKEND="Agg", COURSE_PROGRESS="0",
-               OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
-               GRADER_JUDGE_LOG=str(Path(tmp) / "judge.log"))
-    return env
+    return child_env(tmp, PYTEST_DISABLE_PLUGIN_AUTOLOAD="1", GRADER_JUDGE_LOG=str(Path(tmp) / "judge.log"))
 
 
 def _kill_group(proc: subprocess.Popen | ServedJudge) -> None:

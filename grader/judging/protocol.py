@@ -31,7 +31,11 @@ DETAIL_CHARS = 600
 MAX_RECORDS = 2000
 MAX_RESULT_BYTES = 1 << 20
 BACKSTOP_FACTOR = 10.0  # wall-clock backstop = this x the CPU budget (a machine at load 10 still passes)
-STARTUP_S = 60.0  # wall time for the judge and the student process to start, on a loaded machine
+# Start-up: the CPU time the student process may spend on its imports and the exercise's cell, and the
+# wall time any start-up may take on a loaded machine -- the judge server's imports, a student process
+# ready to serve, and the margin of a judge's backstop over its checks' budgets. One wall time for all three.
+STARTUP_CPU_S = 60.0
+STARTUP_S = 120.0
 
 
 class CheckTimeout(BaseException):

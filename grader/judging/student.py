@@ -3,16 +3,8 @@
 Started by the judge (:mod:`grader.judging.studentproc`) as ``python -m grader.judging.student REQ_FD ANS_FD``, the
 file descriptors of two pipes, requests and answers (its stdout and stderr are a third pipe, which the
 judge drains with a bound and never reads as a verdict; ``print`` formats only the output the judge
-still wants, see :mod:`grader.judging.printed`). Before it runs a line of the submission it locks itself in:
-
-* as root: a private mount namespace in which ``solutions/``, ``grader/suites/``, ``tests/``,
-  ``build/`` and ``.git`` of the repository (and any other path the job names) are empty,
-  read-only directories; then it drops to a user id of its own, unique to this process and
-  unprivileged, so it can signal, trace or read nothing of the grader's, and every process it
-  forks can be killed afterwards by that user id;
-* always: no new privileges, the parent-death signal (it dies with the judge), and resource
-  limits on memory (address space), total CPU time, file size, core dumps and (with its own user
-  id) the number of processes.
+still wants, see :mod:`grader.judging.printed`). Before it runs a line of the submission it locks
+itself in (:mod:`grader.judging.sandbox`: namespace, user id, limits).
 
 Then it executes the notebook's import statements and the exercise's cell, says whether that
 worked, and serves calls: each request names the exercise function and carries its arguments
@@ -24,101 +16,14 @@ a verdict: the judge checks the data.
 
 from __future__ import annotations
 
-import ctypes
 import os
-import resource
 import sys
 import traceback
 
-CLONE_NEWNS = 0x00020000
-MS_RDONLY, MS_NOSUID, MS_NODEV, MS_NOEXEC, MS_BIND, MS_MOVE, MS_REC, MS_PRIVATE = 1, 2, 4, 8, 4096, 8192, 1 << 14, 1 << 18
-PR_SET_PDEATHSIG, PR_SET_NO_NEW_PRIVS = 1, 38
+from grader.judging import effects
+from grader.judging.sandbox import lock_in
+
 ERROR_CHARS = 600
-
-
-def lock_in(job: dict) -> None:
-    """Namespace, user id and limits (see the module docstring). Raises if a step that must
-    work does not."""
-    libc = ctypes.CDLL(None, use_errno=True)
-    uid = job.get("uid")
-    if os.geteuid() == 0 and uid:
-        if libc.unshare(CLONE_NEWNS) != 0:
-            raise OSError(ctypes.get_errno(), "unshare(CLONE_NEWNS) failed")
-        if libc.mount(b"none", b"/", None, MS_REC | MS_PRIVATE, None) != 0:
-            raise OSError(ctypes.get_errno(), "making / private failed")
-        _make_reachable(libc, [sys.base_prefix, sys.prefix, *job.get("reach", [])])
-        for path in job.get("hide", []):
-            if os.path.isdir(path):
-                flags = MS_RDONLY | MS_NOSUID | MS_NODEV | MS_NOEXEC
-                if libc.mount(b"tmpfs", path.encode(), b"tmpfs", flags, b"size=4k,mode=0555") != 0:
-                    raise OSError(ctypes.get_errno(), f"hiding {path} failed")
-        resource.setrlimit(resource.RLIMIT_NPROC, (job.get("max_procs", 64),) * 2)
-        _refuse_an_account(uid)
-        os.setgroups([])
-        os.setgid(uid)
-        os.setuid(uid)
-        if os.getuid() != uid or os.geteuid() != uid:
-            raise OSError("could not drop privileges")
-    libc.prctl(PR_SET_NO_NEW_PRIVS, 1, 0, 0, 0)
-    libc.prctl(PR_SET_PDEATHSIG, 9, 0, 0, 0)  # SIGKILL when the judge goes (set after setuid)
-    if os.getppid() != job.get("judge_pid", os.getppid()):
-        os._exit(1)  # the judge is already gone
-    mem = int(job["memory_mb"]) << 20
-    resource.setrlimit(resource.RLIMIT_AS, (mem, mem))
-    resource.setrlimit(resource.RLIMIT_CPU, (int(job["cpu_s"]), int(job["cpu_s"]) + 5))
-    resource.setrlimit(resource.RLIMIT_FSIZE, (64 << 20,) * 2)
-    resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
-
-
-def _refuse_an_account(uid: int) -> None:
-    """The student's user id must be nobody's: on a host whose directory (LDAP, SSSD) names it, the
-    student would run as that person, and the reaper would kill that person's processes."""
-    import pwd
-
-    try:
-        owner = pwd.getpwuid(uid).pw_name
-    except KeyError:
-        return
-    raise OSError(f"user id {uid} belongs to the account {owner!r}; change grader.judging.reaper.UID_BASE")
-
-
-def _mount(libc, source: str, target: str, fstype: str | None, flags: int, data: str | None) -> None:
-    if libc.mount(source.encode(), target.encode(), fstype.encode() if fstype else None, flags,
-                  data.encode() if data else None) != 0:
-        raise OSError(ctypes.get_errno(), f"mount {source} on {target} failed")
-
-
-def _make_reachable(libc, paths: list[str]) -> None:
-    """Inside the private mount namespace: make each of ``paths`` reachable for an unprivileged
-    user, where a parent directory is closed to others (a Python installed under ``/root``).
-    The closed directory is covered by an empty tmpfs holding only the needed paths, bound in
-    from their real place, so the rest of it stays out of sight."""
-    from pathlib import Path
-
-    closed: dict[str, list[str]] = {}
-    for p in dict.fromkeys(os.path.realpath(p) for p in paths):
-        for a in [*reversed(Path(p).parents), Path(p)]:
-            if not os.stat(a).st_mode & 0o001:
-                if str(a) != p:
-                    closed.setdefault(str(a), []).append(p)
-                break
-    if not closed:
-        return
-    import tempfile
-
-    stage = tempfile.mkdtemp(prefix="grader-stage-")
-    _mount(libc, "tmpfs", stage, "tmpfs", 0, "mode=0700")
-    for i, (a, ps) in enumerate(closed.items()):
-        staged = []
-        for j, p in enumerate(ps):
-            s = os.path.join(stage, f"{i}-{j}")
-            os.mkdir(s)
-            _mount(libc, p, s, None, MS_BIND | MS_REC, None)
-            staged.append((s, p))
-        _mount(libc, "tmpfs", a, "tmpfs", MS_NOSUID | MS_NODEV, "mode=0755")
-        for s, p in staged:
-            os.makedirs(p, mode=0o755, exist_ok=True)
-            _mount(libc, s, p, None, MS_MOVE, None)
 
 
 def _error(exc: BaseException, filename: str) -> dict:
@@ -154,8 +59,6 @@ MODULE_CACHE: dict = {}  # key -> a module the judge sent before, in preorder (s
 
 
 def serve_call(fn, header: dict, payload: bytes, filename: str) -> tuple[dict, list[bytes]]:
-    import numpy as np
-
     from grader.judging import wire
 
     for key in header.get("evict", []):
@@ -163,8 +66,8 @@ def serve_call(fn, header: dict, payload: bytes, filename: str) -> tuple[dict, l
     dec = wire.TrustedDecoder(payload, MODULE_CACHE)
     requests = [(dec.value(c["args"]), dec.value(c["kwargs"])) for c in header["calls"]]
     torch = wire.torch_if_loaded()  # imported by now if any tensor or network came in
-    snapshots = _snapshot(dec)
-    calls = _record_calls(dec)
+    snapshots = effects.snapshot(dec)
+    calls = effects.record_calls(dec)
     enc = wire.AnswerEncoder({id(o): r for r, o in dec.refs.items()})
     leaves = {r: t for r, t in dec.refs.items() if isinstance(t, torch.Tensor) and t.requires_grad and t.is_leaf}
     results, error = [], None
@@ -186,7 +89,7 @@ def serve_call(fn, header: dict, payload: bytes, filename: str) -> tuple[dict, l
             _attach_vjps(node, out, _VJPS)
             values.append(node)
         answer["values"] = values
-        answer["state"] = _states(dec, enc, snapshots, calls, np, torch)
+        answer["state"] = effects.changes(dec, enc, snapshots, calls)
     except BaseException as exc:  # noqa: BLE001 -- e.g. a tensor subclass that cannot be read
         answer = {"ok": False, "error": {"type": "AnswerError", "message": f"the answer could not be sent: {exc}"[:ERROR_CHARS],
                                           "line": None}}
@@ -224,90 +127,6 @@ def _attach_vjps(node, value, vjps: dict) -> None:
     elif isinstance(node, dict) and node.get("t") in ("tuple", "list") and isinstance(value, (tuple, list)):
         for n, v in zip(node["items"], value):
             _attach_vjps(n, v, vjps)
-
-
-def _snapshot(dec) -> dict:
-    import numpy as np
-
-    from grader.judging.wire import torch_if_loaded
-
-    torch = torch_if_loaded()
-
-    snap = {}
-    for r, o in dec.refs.items():
-        if isinstance(o, np.ndarray):
-            snap[r] = o.copy()
-        elif isinstance(o, torch.Tensor):
-            snap[r] = (o.detach().clone(), o.requires_grad, o.grad)
-        elif isinstance(o, torch.nn.Module):  # its mode, and the parameter slots that hold None (Linear(bias=False))
-            snap[r] = (o.training, frozenset(k for k, p in o._parameters.items() if p is None))
-        elif not isinstance(o, (np.random.Generator, torch.Generator)):
-            snap[r] = dict(vars(o))
-    return snap
-
-
-def _record_calls(dec) -> dict:
-    """Forward pre-hooks and hooks on the modules the judge watches: their inputs and outputs."""
-    calls: dict[int, list] = {}
-    for r in dec.hooked:
-        m = dec.refs[r]
-        calls[r] = []
-
-        def hook(module, args, kwargs, output, _log=calls[r]):
-            _log.append((args, kwargs, output))
-
-        m.register_forward_hook(hook, with_kwargs=True)
-    return calls
-
-
-def _states(dec, enc, snap, calls, np, torch) -> dict:
-    known = {id(o): r for r, o in dec.refs.items()}
-    out = {}
-    for r, o in dec.refs.items():
-        st: dict = {}
-        if isinstance(o, np.ndarray):
-            before = snap[r]
-            if o.shape != before.shape or o.dtype != before.dtype or o.tobytes() != before.tobytes():
-                st["v"] = enc.array(o)
-        elif isinstance(o, torch.Tensor):
-            values, rg, grad = snap[r]
-            if o.shape != values.shape or not torch.equal(o.detach(), values):
-                st["v"] = enc.tensor_data(o)
-            if o.requires_grad != rg:
-                st["rg"] = o.requires_grad
-            if o.grad_fn is not None:
-                st["gf"] = True
-            if o.grad is not grad:
-                st["grad"] = enc.tensor_data(o.grad) if isinstance(o.grad, torch.Tensor) else None
-        elif isinstance(o, np.random.Generator):
-            st["state"] = o.bit_generator.state
-        elif isinstance(o, torch.Generator):
-            st["v"] = enc.tensor_data(o.get_state())
-        elif isinstance(o, torch.nn.Module):
-            training, empty = snap[r]
-            replaced = {k: {"new": enc.value(p)} for k, p in o._parameters.items()
-                        if (k not in empty if p is None else id(p) not in known)}
-            if replaced:  # a parameter that is not the one the judge sent (or a slot emptied)
-                st["params"] = replaced
-            if o.training != training:
-                st["training"] = o.training
-            if type(o).__module__ == "grader.testnets":  # probes such as Recording keep lists of outputs
-                lists = {k: enc.value(v) for k, v in vars(o).items()
-                         if not k.startswith("_") and isinstance(v, (list, dict)) and v}
-                if lists:
-                    st["lists"] = lists
-            if r in calls:
-                st["calls"] = [{"args": enc.value(list(a)), "kwargs": enc.value(dict(kw)), "out": enc.value(y)}
-                               for a, kw, y in calls[r][:1000]]
-        else:
-            before = snap[r]
-            rebound = {k: ({"ref": known[id(v)]} if id(v) in known else {"new": enc.value(v)})
-                       for k, v in vars(o).items() if k in before and v is not before[k]}
-            if rebound:
-                st["attrs"] = rebound
-        if st:
-            out[str(r)] = st
-    return out
 
 
 def main(fds: tuple[int, int] | None = None) -> None:

@@ -1,18 +1,17 @@
-"""The judge's side of the student process: start it locked in, call the student's functions
-through it, judge nothing it says except as data.
+"""The judge's side of the student process: its life cycle, and the calls into it.
 
-:class:`StudentProcess` starts ``python -m grader.judging.student`` (see that module for how it locks
-itself in), counts its CPU time, and kills it and everything it forked. :class:`Functions`
-gives the checks ``submission.<name>``: a :class:`RemoteFunction` that sends the arguments,
-waits for the answer while the student's CPU time stays within the check's budget, puts what
-became of each mutable argument back into the judge's own objects, and returns the answer
-rebuilt from plain data -- a returned loss as a tensor whose ``backward()`` delivers exactly the
-gradients the student's loss sent to the judge's parameters.
+:class:`StudentProcess` starts ``python -m grader.judging.student`` (see that module, and
+:mod:`grader.judging.sandbox` for how it locks itself in), counts its CPU time, kills it and
+everything it forked, and makes the calls: it sends the arguments, waits for the answer while the
+student's CPU time stays within the check's budget, puts what became of each mutable argument back
+into the judge's own objects (:mod:`grader.judging.effects`), and returns the answer rebuilt from
+plain data -- a returned loss as a tensor whose ``backward()`` delivers exactly the gradients the
+student's loss sent to the judge's parameters. What the checks hold, ``submission.<name>``, is a
+proxy of :mod:`grader.judging.proxies`. Nothing the student process says is judged except as data.
 """
 
 from __future__ import annotations
 
-import fcntl
 import os
 import select
 import shutil
@@ -25,16 +24,13 @@ import time
 import numpy as np
 
 from grader import REPO_ROOT
-
-from grader.judging import wire
+from grader.judging import effects, spawn, wire
 from grader.judging.printed import Printed, drain
 from grader.judging.wire import torch_if_loaded
-from grader.judging.protocol import DETAIL_CHARS, CheckTimeout, StudentError
+from grader.judging.protocol import DETAIL_CHARS, STARTUP_CPU_S, STARTUP_S, CheckTimeout, StudentError
 from grader.judging.reaper import cpu_of_the_rest, cpu_seconds, kill_tree, uid_for_judge
 
 HIDDEN = ("solutions", "grader/suites", "tests", "build", ".git")  # not readable by submitted code
-F_SETPIPE_SZ = 1031
-STARTUP_CPU_S = 60.0  # importing torch and the cell
 MAX_RESTARTS = 3
 REST_SCAN_S = 0.5
 
@@ -52,7 +48,7 @@ class StudentProcess:
                     "memory_mb": memory_mb, "cpu_s": int(cpu_s + STARTUP_CPU_S), "judge_pid": os.getpid(),
                     "uid": student_uid(), "hide": [str(REPO_ROOT / h) for h in HIDDEN] + list(hide),
                     "reach": [str(REPO_ROOT)]}
-        self.proc: subprocess.Popen | None = None
+        self.proc: subprocess.Popen | spawn.Forked | None = None
         self.restarts = 0
         self.budget_s = float("inf")  # CPU seconds the current check may still use
         self.budget_start = 0.0
@@ -78,22 +74,13 @@ class StudentProcess:
         os.chmod(workdir, 0o700)
         self.workdir = workdir
         self.cache = wire.ModuleCache()  # a new process holds no module yet
-        req_r, req_w = os.pipe()
-        ans_r, ans_w = os.pipe()
-        for fd in (req_w, ans_w):  # room for a whole call, so that neither side waits to write
-            try:
-                fcntl.fcntl(fd, F_SETPIPE_SZ, 1 << 20)
-            except OSError:
-                pass
+        req_r, req_w = spawn.pipe()  # room for a whole call, so that neither side waits to write
+        ans_r, ans_w = spawn.pipe()
         # Its stdout and stderr: a pipe this side drains as it waits (grader.judging.printed), never a file the
         # student process could replace or fill.
-        out_r, out_w = os.pipe()
-        try:
-            fcntl.fcntl(out_w, F_SETPIPE_SZ, 1 << 20)
-        except OSError:
-            pass
+        out_r, out_w = spawn.pipe()
         os.set_blocking(out_r, False)
-        env = _student_env(workdir)
+        env = spawn.child_env(workdir)
         try:
             if fork:
                 self.proc = _fork_student(workdir, env, out_w, req_r, ans_w)
@@ -115,12 +102,12 @@ class StudentProcess:
         student process sends ``locked`` once it is locked in; after that, a ``sandbox_error`` is
         the submission's word, and is taken as its load error)."""
         try:
-            first, _ = self._read(deadline_cpu=STARTUP_CPU_S, wall_s=STARTUP_CPU_S * 5)
+            first, _ = self._read(deadline_cpu=STARTUP_CPU_S, wall_s=STARTUP_S)
             if isinstance(first, dict) and first.get("event") == "sandbox_error":
                 return {"event": "sandbox_error", "detail": str(first.get("detail", ""))[:DETAIL_CHARS]}
             if not (isinstance(first, dict) and first.get("event") == "locked"):
                 raise wire.WireError("no start-up message")
-            event, _ = self._read(deadline_cpu=STARTUP_CPU_S, wall_s=STARTUP_CPU_S * 5)
+            event, _ = self._read(deadline_cpu=STARTUP_CPU_S, wall_s=STARTUP_S)
         except (EOFError, wire.WireError, CheckTimeout, OSError) as err:
             return {"event": "load_error", "detail": "the process that runs your code ended before it was ready "
                                                      f"({self._death(str(err))})"}
@@ -254,7 +241,7 @@ class StudentProcess:
             raise StudentError(f"your function's answer could not be read ({err})") from None
         self.drain_output()  # all it printed before answering is in the pipe by now
         self.printed.count_skipped(answer.get("printed"))
-        self.mutated = _mutated_arguments(answer, owner, rng_states)
+        self.mutated = effects.mutated_arguments(answer, owner, rng_states)
         try:
             return _judge_answer(answer, payload, enc, len(calls))
         except (wire.WireError, KeyError, TypeError, ValueError, RuntimeError) as err:
@@ -280,56 +267,13 @@ class StudentProcess:
         return f"it exited with status {code}" + (f": {last}" if last else "")
 
 
-class _Forked:
-    """The little of ``subprocess.Popen`` that the judge uses, for a forked student process."""
-
-    def __init__(self, pid: int):
-        self.pid, self.returncode = pid, None
-
-    def poll(self):
-        if self.returncode is None:
-            try:
-                pid, status = os.waitpid(self.pid, os.WNOHANG)
-            except ChildProcessError:  # reaped elsewhere
-                self.returncode = -signal.SIGKILL
-            else:
-                if pid:
-                    self.returncode = os.waitstatus_to_exitcode(status)
-        return self.returncode
-
-    def wait(self, timeout: float | None = None):
-        end = None if timeout is None else time.monotonic() + timeout
-        while self.poll() is None:
-            if end is not None and time.monotonic() > end:
-                raise subprocess.TimeoutExpired("student", timeout)
-            time.sleep(0.005)
-        return self.returncode
-
-    def kill(self) -> None:
-        try:
-            os.kill(self.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-
-
-def _fork_student(workdir: str, env: dict, out_fd: int, req_r: int, ans_w: int) -> _Forked:
+def _fork_student(workdir: str, env: dict, out_fd: int, req_r: int, ans_w: int) -> spawn.Forked:
     pid = os.fork()
     if pid:
-        return _Forked(pid)
+        return spawn.Forked(pid)
     try:  # the child: only its two pipes and its output pipe stay open; then it is an ordinary student process
-        os.setsid()
-        null = os.open(os.devnull, os.O_RDONLY)
-        os.dup2(null, 0)
-        os.dup2(out_fd, 1)
-        os.dup2(out_fd, 2)
-        keep = sorted({req_r, ans_w})
-        os.closerange(3, keep[0])
-        os.closerange(keep[0] + 1, keep[1])
-        os.closerange(keep[1] + 1, os.sysconf("SC_OPEN_MAX"))
-        os.environ.clear()
-        os.environ.update(env)
-        os.chdir(workdir)
-        sys.argv = ["grader.judging.student", str(req_r), str(ans_w)]
+        spawn.become(["grader.judging.student", str(req_r), str(ans_w)], env, workdir,
+                     stdin=os.open(os.devnull, os.O_RDONLY), stdout=out_fd, stderr=out_fd, keep=(req_r, ans_w))
         from grader.judging import student
 
         student.main((req_r, ans_w))
@@ -337,33 +281,7 @@ def _fork_student(workdir: str, env: dict, out_fd: int, req_r: int, ans_w: int) 
         os._exit(1)
 
 
-def _student_env(workdir: str) -> dict[str, str]:
-    keep = ("PATH", "LANG", "LC_ALL", "VIRTUAL_ENV", "COURSE_FAST", "MUJOCO_GL", "OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE")
-    env = {k: v for k, v in os.environ.items() if k in keep}
-    env.update(PYTHONPATH=str(REPO_ROOT), HOME=workdir, TMPDIR=workdir, PYTHONDONTWRITEBYTECODE="1",
-               MPLBACKEND="Agg", COURSE_PROGRESS="0", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1",
-               OPENBLAS_NUM_THREADS="1")
-    return env
-
-
-# --------------------------------------------------------------------------- judging an answer
-
-_CHANGES = ("v", "rg", "gf", "grad")  # what counts as changing an argument in place (with replaced parts)
-
-
-def _mutated_arguments(answer: dict, owner: dict, rng_states: dict) -> set:
-    """The arguments (positions, or names for keyword arguments) whose objects the call changed."""
-    out = set()
-    states = answer.get("state") if isinstance(answer, dict) else None
-    for key, st in (states or {}).items() if isinstance(states, dict) else ():
-        if not (isinstance(key, str) and key.isdigit() and isinstance(st, dict)) or int(key) not in owner:
-            continue
-        ref = int(key)
-        if any(k in st for k in _CHANGES) or st.get("params") or st.get("attrs") or \
-                (ref in rng_states and st.get("state") != rng_states[ref]):
-            out.add(owner[ref])
-    return out
-
+# --------------------------------------------------------------------------- reading an answer
 
 def _judge_answer(answer: dict, payload: bytes, enc: wire.Encoder, n_calls: int) -> list:
     dec = wire.AnswerDecoder(payload, enc.refs)
@@ -373,7 +291,7 @@ def _judge_answer(answer: dict, payload: bytes, enc: wire.Encoder, n_calls: int)
     for key, st in states.items():
         if not (key.isdigit() and int(key) < len(enc.refs)) or not isinstance(st, dict):
             raise wire.WireError("bad state")
-        _apply_state(enc.refs[int(key)], st, dec, enc)
+        effects.apply(enc.refs[int(key)], st, dec, enc)
     if answer.get("ok") is not True:
         err = answer.get("error") if isinstance(answer.get("error"), dict) else {}
         kind = str(err.get("type", "Error"))[:80]
@@ -414,186 +332,3 @@ def _rebuild(node, dec: wire.AnswerDecoder, enc: wire.Encoder):
         items = [_rebuild(n, dec, enc) for n in node["items"]]
         return items if node["t"] == "list" else tuple(items)
     return dec.value(node)
-
-
-def _apply_state(obj, st: dict, dec: wire.AnswerDecoder, enc: wire.Encoder) -> None:
-    """Put what the student's call did to an argument into the judge's own object."""
-    torch = torch_if_loaded()
-    if isinstance(obj, np.ndarray):
-        if "v" in st:
-            new = dec.value({"t": "nd", **st["v"]})
-            if new.shape == obj.shape:
-                obj[...] = new
-    elif isinstance(obj, torch.Tensor):
-        _apply_tensor(obj, st, dec)
-    elif isinstance(obj, np.random.Generator):
-        try:
-            obj.bit_generator.state = st["state"]
-        except (TypeError, ValueError, KeyError) as err:
-            raise wire.WireError(f"bad generator state ({err})") from None
-    elif isinstance(obj, torch.Generator):
-        obj.set_state(dec.tensor(st["v"]).to(torch.uint8))
-    elif isinstance(obj, torch.nn.Module):
-        _apply_module(obj, st, dec, enc)
-    else:
-        for k, change in (st.get("attrs") or {}).items():
-            if k in vars(obj) and isinstance(change, dict) and "new" in change:
-                object.__setattr__(obj, k, dec.value(change["new"]))
-            elif k in vars(obj) and isinstance(change, dict) and "ref" in change:
-                object.__setattr__(obj, k, dec.value({"t": "ref", "ref": change["ref"]}))
-
-
-def _apply_tensor(obj: torch.Tensor, st: dict, dec: wire.AnswerDecoder) -> None:
-    torch = torch_if_loaded()
-    if "v" in st:
-        new = dec.tensor(st["v"])
-        if new.shape == obj.shape:
-            with torch.no_grad():
-                obj.copy_(new)
-    if st.get("gf") and obj.grad_fn is None and obj.dtype.is_floating_point:
-        # the student's in-place update was recorded by autograd: make the judge's tensor a
-        # non-leaf too (the same value, a graph that leads nowhere)
-        if obj.is_leaf and obj.requires_grad:
-            obj.requires_grad_(False)
-        obj.add_(torch.zeros((), dtype=obj.dtype, requires_grad=True) * 0)
-    elif "rg" in st and obj.is_leaf and obj.dtype.is_floating_point:
-        obj.requires_grad_(bool(st["rg"]))
-    if "grad" in st and obj.is_leaf:
-        g = st["grad"]
-        if g is None:
-            obj.grad = None
-        else:
-            grad = dec.tensor(g)
-            if grad.shape == obj.shape and grad.dtype == obj.dtype:
-                obj.grad = grad
-
-
-def _apply_module(m: torch.nn.Module, st: dict, dec: wire.AnswerDecoder, enc: wire.Encoder) -> None:
-    torch = torch_if_loaded()
-    params = st.get("params") or {}
-    for name, change in params.items():
-        if name not in m._parameters or not isinstance(change, dict):
-            continue
-        if "new" in change:
-            new = dec.value(change["new"])
-            if new is None:
-                m._parameters[name] = None
-            elif isinstance(new, torch.Tensor) and new.dtype.is_floating_point:
-                m._parameters[name] = torch.nn.Parameter(new.detach(), requires_grad=new.requires_grad)
-        elif "ref" in change:
-            p = dec.value({"t": "ref", "ref": change["ref"]})
-            if isinstance(p, torch.nn.Parameter):
-                m._parameters[name] = p
-    if isinstance(st.get("training"), bool):
-        m.training = st["training"]
-    for k, node in (st.get("lists") or {}).items():
-        if isinstance(vars(m).get(k), (list, dict)):
-            object.__setattr__(m, k, dec.value(node))
-    for call in st.get("calls") or []:
-        args = tuple(dec.value(call["args"]))
-        kwargs = dec.value(call["kwargs"])
-        out = dec.value(call["out"])
-        for hid, hook in list(m._forward_pre_hooks.items()):
-            if m._forward_pre_hooks_with_kwargs.get(hid):
-                hook(m, args, kwargs)
-            else:
-                hook(m, args)
-        for hid, hook in list(m._forward_hooks.items()):
-            if m._forward_hooks_with_kwargs.get(hid):
-                hook(m, args, kwargs, out)
-            else:
-                hook(m, args, out)
-
-
-# --------------------------------------------------------------------------- what the checks see
-
-def show(value, limit: int = 60) -> str:
-    """A short, student-readable rendering of a value (no memory addresses)."""
-    torch = torch_if_loaded()
-    if isinstance(value, torch.nn.Module):
-        text = type(value).__name__
-    elif isinstance(value, torch.Tensor):
-        text = f"tensor{list(value.shape)}" if value.numel() > 6 else f"tensor({value.detach().tolist()})"
-    elif isinstance(value, np.ndarray):
-        text = f"array{list(value.shape)}" if value.size > 6 else f"array({value.tolist()})"
-    elif isinstance(value, np.random.Generator):
-        text = "rng"
-    elif isinstance(value, tuple) and hasattr(value, "_fields"):
-        text = type(value).__name__ + "(...)"
-    elif isinstance(value, (float, np.floating)):
-        text = f"{float(value):.6g}"
-    elif isinstance(value, (int, bool, str, type(None))):
-        text = repr(value)
-    elif isinstance(value, (list, tuple)):
-        text = "[" + ", ".join(show(v, 20) for v in value[:4]) + (", ..." if len(value) > 4 else "") + "]"
-    else:
-        text = type(value).__name__
-    return text if len(text) <= limit else text[:limit] + "..."
-
-
-class RemoteFunction:
-    def __init__(self, student: StudentProcess, name: str, functions: "Functions"):
-        self.student, self.name, self.functions = student, name, functions
-
-    def __call__(self, *args, **kwargs):
-        return self.map([args], [kwargs])[0]
-
-    def map(self, arg_tuples, kwarg_dicts=None) -> list:
-        """The answers of one call per argument tuple, made in order in one round trip (see
-        :func:`grader.checks.calls`)."""
-        arg_tuples = [tuple(a) for a in arg_tuples]
-        kwarg_dicts = [{} for _ in arg_tuples] if kwarg_dicts is None else list(kwarg_dicts)
-        if not arg_tuples:
-            return []
-        log = self.functions._log
-        args, kwargs = arg_tuples[-1], kwarg_dicts[-1]
-        call = f"{self.name}({', '.join([show(a) for a in args] + [f'{k}={show(v)}' for k, v in kwargs.items()])})"
-        try:
-            out = self.student.call(self.name, list(zip(arg_tuples, kwarg_dicts)), wall_s=self.functions._wall_s())
-        except NotImplementedError:
-            raise
-        except StudentError as err:
-            log.append(f"{call} raised {err}" if len(arg_tuples) == 1 else f"one of {len(arg_tuples)} calls raised {err}")
-            raise
-        finally:
-            self.functions._note_changes(getattr(self.student, "mutated", set()))
-            self.student.mutated = set()
-        log.append(f"{call} returned {show(out[-1])}")
-        return out
-
-
-class Functions:
-    """``submission.<name>`` in the judge: the student's functions, called in the student process.
-
-    ``parameters`` names the exercise's arguments (the reference's signature) and ``may_modify``
-    those the exercise may change in place (a Q-table, a target network, an rng: the suite's
-    ``MAY_MODIFY``). A call that changes any other argument spoils the check it is made in (see
-    :meth:`forbidden_changes`): a check that computes its expected value from the arguments after
-    the call must not be fooled by a function that rewrote them."""
-
-    def __init__(self, student: StudentProcess, wall_s, parameters: tuple[str, ...] = (),
-                 may_modify: tuple[str, ...] = ()):
-        self._student = student
-        self._log: list[str] = []
-        self._wall_s = wall_s
-        self._parameters = tuple(parameters)
-        self._may_modify = set(may_modify)
-        self._changed: set[str] = set()
-
-    def _note_changes(self, where: set) -> None:
-        for w in where:
-            name = self._parameters[w] if isinstance(w, int) and w < len(self._parameters) else str(w)
-            if name not in self._may_modify:
-                self._changed.add(name)
-
-    def forbidden_changes(self) -> list[str]:
-        """The arguments changed in place, that may not be, since the last call of this; then forgets."""
-        out, self._changed = sorted(self._changed), set()
-        return out
-
-    def __getattr__(self, name: str):
-        if name.startswith("_"):
-            raise AttributeError(name)
-        if name != self._student.exercise:
-            raise NotImplementedError(name)
-        return RemoteFunction(self._student, name, self)

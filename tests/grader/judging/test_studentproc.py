@@ -19,7 +19,8 @@ from course.loop import LoopConfig
 from course.offpolicy import TD3Config, train_td3
 from course.replay import Batch
 from grader.judging.protocol import CheckTimeout, StudentError
-from grader.judging.studentproc import Functions, StudentProcess
+from grader.judging.proxies import Functions
+from grader.judging.studentproc import StudentProcess
 from solutions import nb03_dqn, nb06_ddpg, nb07_td3
 
 
