@@ -8,9 +8,15 @@ from pathlib import Path
 from grader.checks import check_title
 from grader.judging.printed import printable
 from grader.judging.runner import SubmissionReport
+from grader.judging.protocol import CheckStatus, ExerciseStatus
 
-_MARK = {"passed": "PASS", "failed": "FAIL", "error": "ERROR", "timeout": "TIMEOUT",
-         "not_implemented": "TODO", "not_run": "----", "not_counted": "NOT COUNTED"}
+_MARK = {CheckStatus.PASSED: "PASS", CheckStatus.FAILED: "FAIL", CheckStatus.ERROR: "ERROR",
+         CheckStatus.TIMEOUT: "TIMEOUT", CheckStatus.NOT_IMPLEMENTED: "TODO", CheckStatus.NOT_RUN: "----",
+         CheckStatus.NOT_COUNTED: "NOT COUNTED"}
+
+# Exercises whose checks did not run: their report has no line per check.
+_UNJUDGED = (ExerciseStatus.MISSING, ExerciseStatus.NOT_IMPLEMENTED, ExerciseStatus.SYNTAX_ERROR,
+             ExerciseStatus.LOAD_ERROR, ExerciseStatus.SANDBOX_ERROR)
 
 
 def _pts(x: float) -> str:
@@ -33,7 +39,7 @@ def format_text(report: SubmissionReport, verbose: bool = True) -> str:
     lines.append(f"{head} -- notebook {report.notebook}: {_pts(report.points)} / {_pts(report.possible)} points")
     for ex in report.exercises:
         lines.append(f"\n  {ex.name}: {_pts(ex.points)} / {_pts(ex.possible)}  ({_quoted(ex.summary, '      ')})")
-        if not verbose or ex.status in ("missing", "not_implemented", "syntax_error", "load_error", "sandbox_error"):
+        if not verbose or ex.status in _UNJUDGED:
             continue
         for c in ex.checks:
             lines.append(f"    [{_MARK.get(c.status, c.status)}] {check_title(c.name)} ({c.visibility}, "

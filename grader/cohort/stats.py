@@ -29,10 +29,11 @@ from pathlib import Path
 from grader.checks import check_title
 from grader.cohort.gradebook import HEAD, TAIL, read_reports, read_rows, sidecar
 from grader.authoring.registry import load_suite, suite_keys
+from grader.judging.protocol import CheckStatus
 
-PASSED = ("passed", "not_counted")
-JUDGED = (*PASSED, "failed", "error", "timeout")
-WRONG = ("failed", "error", "timeout")
+PASSED = (CheckStatus.PASSED, CheckStatus.NOT_COUNTED)
+WRONG = (CheckStatus.FAILED, CheckStatus.ERROR, CheckStatus.TIMEOUT)
+JUDGED = (*PASSED, *WRONG)
 BUCKETS = ("0", "<25%", "<50%", "<75%", "<100%", "full")
 
 

@@ -24,6 +24,7 @@ from pathlib import Path
 
 from grader.judging import protocol
 from grader.judging.spawn import PR_SET_CHILD_SUBREAPER, PR_SET_DUMPABLE, prctl
+from grader.judging.protocol import Event
 
 
 
@@ -62,7 +63,7 @@ def main() -> None:
         reference = importlib.import_module(f"solutions.{Path(job.suite_path).name}")
         event = student.wait_started()
         emit({"event": event["event"], "detail": event.get("detail", "")})
-        if event["event"] != "loaded":
+        if event["event"] != Event.LOADED:
             return
         plugin = GraderPlugin(job.exercise, None, emit, reference=reference, only=set(job.checks),
                               student=student, scale=job.time_scale)

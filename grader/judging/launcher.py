@@ -24,6 +24,7 @@ from grader.judging import protocol
 from grader.judging.judgeserver import ServedJudge, served_judge
 from grader.judging.reaper import kill_uid, uid_for_judge
 from grader.judging.spawn import child_env
+from grader.judging.protocol import Event
 
 
 
@@ -67,8 +68,8 @@ def run_judge(suite_path: Path, exercise: str, source: str, imports: list[str], 
         event, records = protocol.parse_records(out or b"", check_names)
     outcome = JudgeOutcome(records=records, stopped=stopped, backstop=backstop, printed=protocol.parse_output(out or b""))
     if event is not None:
-        outcome.loaded = event["event"] == "loaded"
-        outcome.sandbox_error = event["event"] == "sandbox_error"
+        outcome.loaded = event["event"] == Event.LOADED
+        outcome.sandbox_error = event["event"] == Event.SANDBOX_ERROR
         outcome.load_error = event["detail"] if not outcome.loaded else ""
     return outcome
 

@@ -23,10 +23,46 @@ reaches; either ends the check as ``timeout``, with the reason, never as ``faile
 from __future__ import annotations
 
 import json
+from enum import StrEnum
 from dataclasses import asdict, dataclass, fields
 
-STATUSES = ("passed", "failed", "error", "timeout", "not_implemented", "not_run")
-EVENTS = ("loaded", "load_error", "sandbox_error")
+
+
+class CheckStatus(StrEnum):
+    """What a check's line in a report says (the same strings on the wire, in JSON and in CSV)."""
+
+    PASSED = "passed"
+    FAILED = "failed"
+    ERROR = "error"
+    TIMEOUT = "timeout"
+    NOT_IMPLEMENTED = "not_implemented"
+    NOT_RUN = "not_run"
+    NOT_COUNTED = "not_counted"  # decided by the grader's rule of partial credit, never by a judge
+
+
+class ExerciseStatus(StrEnum):
+    """What became of an exercise as a whole."""
+
+    GRADED = "graded"
+    MISSING = "missing"
+    NOT_IMPLEMENTED = "not_implemented"
+    SYNTAX_ERROR = "syntax_error"
+    LOAD_ERROR = "load_error"
+    STOPPED = "stopped"
+    UNREADABLE = "unreadable"
+    SANDBOX_ERROR = "sandbox_error"  # the grader could not lock the student in: its problem, not the student's
+
+
+class Event(StrEnum):
+    """The student process's start-up message, as the judge passes it on."""
+
+    LOADED = "loaded"
+    LOAD_ERROR = "load_error"
+    SANDBOX_ERROR = "sandbox_error"
+
+
+STATUSES = tuple(s for s in CheckStatus if s is not CheckStatus.NOT_COUNTED)  # what a judge's record may say
+EVENTS = tuple(Event)
 DETAIL_CHARS = 600
 MAX_RECORDS = 2000
 MAX_RESULT_BYTES = 1 << 20

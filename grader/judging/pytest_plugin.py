@@ -18,6 +18,7 @@ import pytest
 
 from grader.judging import protocol
 from grader.checks import CheckSpec, Hint, check_title, time_scale
+from grader.judging.protocol import CheckStatus
 
 # Where the plugin puts what the suites' fixtures hand out: the functions under test, the solutions.
 SUBMISSION_KEY = pytest.StashKey[object]()
@@ -126,39 +127,39 @@ class GraderPlugin:
         if call.when == "call" or (call.when == "setup" and report.failed):
             record = self._record(item, call)
             changed = self.functions.forbidden_changes() if self._judging else []
-            if changed and record["status"] == "passed":
-                record = protocol.record(record["check"], "failed", "your function changed its argument"
+            if changed and record["status"] == CheckStatus.PASSED:
+                record = protocol.record(record["check"], CheckStatus.FAILED, "your function changed its argument"
                                          f"{'s' if len(changed) > 1 else ''} {', '.join(f'`{c}`' for c in changed)} "
                                          "in place; a check counts only for calls that leave it as it was", hint=True)
-            self.all_passed &= record["status"] == "passed"
+            self.all_passed &= record["status"] == CheckStatus.PASSED
             self.sink(record)
-            if record["status"] == "timeout":  # the next checks would most likely loop too
+            if record["status"] == CheckStatus.TIMEOUT:  # the next checks would most likely loop too
                 item.session.shouldstop = "a check timed out"
         return report
 
     def _record(self, item: pytest.Item, call: pytest.CallInfo) -> dict:
         name = item.function.__name__
         if call.excinfo is None:
-            return protocol.record(name, "passed")
+            return protocol.record(name, CheckStatus.PASSED)
         exc = call.excinfo.value
         if isinstance(exc, _NotRun):
-            return protocol.record(name, "not_run", str(exc), hint=True)
+            return protocol.record(name, CheckStatus.NOT_RUN, str(exc), hint=True)
         if isinstance(exc, NotImplementedError):
-            return protocol.record(name, "not_implemented")
+            return protocol.record(name, CheckStatus.NOT_IMPLEMENTED)
         if isinstance(exc, protocol.CheckTimeout):
-            return protocol.record(name, "timeout", str(exc), hint=True)
+            return protocol.record(name, CheckStatus.TIMEOUT, str(exc), hint=True)
         if isinstance(exc, protocol.StudentError):  # the student's own exception, with its line in their cell
             where = f" (line {exc.line} of your code)" if exc.line else ""
-            return protocol.record(name, "error", f"{exc}{where}", hint=True)
+            return protocol.record(name, CheckStatus.ERROR, f"{exc}{where}", hint=True)
         if isinstance(exc, Hint):
-            return protocol.record(name, "failed", str(exc), hint=True)
+            return protocol.record(name, CheckStatus.FAILED, str(exc), hint=True)
         if isinstance(exc, AssertionError):
-            return protocol.record(name, "failed", self._with_call(clean_assertion(str(exc))))
+            return protocol.record(name, CheckStatus.FAILED, self._with_call(clean_assertion(str(exc))))
         if self.student is not None:  # the check could not use what the student's function returned
-            return protocol.record(name, "failed", self._with_call(f"{type(exc).__name__}: {exc}"))
+            return protocol.record(name, CheckStatus.FAILED, self._with_call(f"{type(exc).__name__}: {exc}"))
         # In the kernel: most often raised by the student's code; its type, message and line help.
         where = self._student_line(call.excinfo.tb)
-        return protocol.record(name, "error", f"{type(exc).__name__}: {exc}".strip() + where, hint=True)
+        return protocol.record(name, CheckStatus.ERROR, f"{type(exc).__name__}: {exc}".strip() + where, hint=True)
 
     def _with_call(self, detail: str) -> str:
         log = getattr(self.functions, "_log", None)

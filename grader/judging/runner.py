@@ -24,12 +24,13 @@ from grader.judging.extract import Exercise, Status, Submission, SubmissionError
 from grader.judging.printed import describe as describe_output
 from grader.authoring.registry import Suite, load_suite, suite_for_notebook, suite_keys
 from grader.judging.launcher import run_judge
+from grader.judging.protocol import CheckStatus, ExerciseStatus
 
 
 # What a check's line in a report can say. The judge's records carry the first six
 # (grader.judging.protocol.STATUSES); "not_counted" is decided here, by partial_credit: the check passed, but it
 # tests a property of an exercise whose equation is wrong, so it earns nothing yet.
-CHECK_STATUSES = ("passed", "failed", "error", "timeout", "not_implemented", "not_run", "not_counted")
+CHECK_STATUSES = tuple(CheckStatus)
 
 
 @dataclass
@@ -119,7 +120,7 @@ def open_submission(path: str | Path, notebook: str | None = None, extended: boo
 def unreadable_report(path: str | Path, suite: Suite, reason: str) -> SubmissionReport:
     """0 of ``suite``'s possible points, with ``reason`` on every exercise."""
     report = SubmissionReport(str(path), suite.notebook, reason)
-    report.exercises = [ExerciseReport(name, "unreadable", reason, _all_failed(suite, name, "not_run", reason))
+    report.exercises = [ExerciseReport(name, ExerciseStatus.UNREADABLE, reason, _all_failed(suite, name, CheckStatus.NOT_RUN, reason))
                         for name in suite.exercises]
     return report
 
@@ -157,13 +158,13 @@ def grade_exercise(suite: Suite, sub: Submission, ex: Exercise) -> ExerciseRepor
     name = ex.name
     if ex.status is Status.MISSING:
         msg = f"no function `{name}` found in the submission"
-        return ExerciseReport(name, "missing", msg, _all_failed(suite, name, "not_run", msg))
+        return ExerciseReport(name, ExerciseStatus.MISSING, msg, _all_failed(suite, name, CheckStatus.NOT_RUN, msg))
     if ex.status is Status.NOT_IMPLEMENTED:
         msg = "not implemented (the function still raises NotImplementedError)"
-        return ExerciseReport(name, "not_implemented", msg, _all_failed(suite, name, "not_implemented", msg))
+        return ExerciseReport(name, ExerciseStatus.NOT_IMPLEMENTED, msg, _all_failed(suite, name, CheckStatus.NOT_IMPLEMENTED, msg))
     if ex.status is Status.SYNTAX_ERROR:
         msg = f"{ex.error} in {ex.where}; fix it and run the cell before submitting"
-        return ExerciseReport(name, "syntax_error", msg, _all_failed(suite, name, "not_run", msg))
+        return ExerciseReport(name, ExerciseStatus.SYNTAX_ERROR, msg, _all_failed(suite, name, CheckStatus.NOT_RUN, msg))
 
     checks = suite.checks_for(name)
     scale = time_scale()
@@ -172,24 +173,24 @@ def grade_exercise(suite: Suite, sub: Submission, ex: Exercise) -> ExerciseRepor
                         time_scale=scale)
     if outcome.sandbox_error:
         msg = f"not graded: the grader could not lock in the student process ({outcome.load_error})"
-        return ExerciseReport(name, "sandbox_error", msg, _all_failed(suite, name, "not_run", msg))
+        return ExerciseReport(name, ExerciseStatus.SANDBOX_ERROR, msg, _all_failed(suite, name, CheckStatus.NOT_RUN, msg))
     if not outcome.loaded:
         why = outcome.load_error or outcome.stopped or "the grader stopped before running any check"
         msg = f"your cell ({ex.where}) could not be run on its own: {why}"
-        return ExerciseReport(name, "load_error", msg, _all_failed(suite, name, "not_run", msg))
+        return ExerciseReport(name, ExerciseStatus.LOAD_ERROR, msg, _all_failed(suite, name, CheckStatus.NOT_RUN, msg))
 
     by_check: dict[str, list[dict]] = {}
     for rec in outcome.records:
         by_check.setdefault(rec["check"], []).append(rec)
     stopped = outcome.stopped
-    if not stopped and any(r["status"] == "timeout" for r in outcome.records):
+    if not stopped and any(r["status"] == CheckStatus.TIMEOUT for r in outcome.records):
         stopped = "not run, because an earlier check of this exercise timed out"
     results = [_verdict(c, by_check.get(c.name, []), stopped) for c in checks]
     if outcome.backstop:  # the check that was running then timed out; it did not fail
-        running = next((r for r in results if r.status == "not_run"), None)
+        running = next((r for r in results if r.status == CheckStatus.NOT_RUN), None)
         if running is not None:
-            running.status = "timeout"
-    passed = sum(r.status == "passed" for r in results)  # as the judge saw them, before partial credit
+            running.status = CheckStatus.TIMEOUT
+    passed = sum(r.status == CheckStatus.PASSED for r in results)  # as the judge saw them, before partial credit
     summary = f"{passed}/{len(results)} checks passed"
     why = partial_credit(suite, name, results)
     if why:
@@ -197,7 +198,7 @@ def grade_exercise(suite: Suite, sub: Submission, ex: Exercise) -> ExerciseRepor
     if outcome.stopped:
         summary += f"; {outcome.stopped}"
     output = "\n".join(describe_output(outcome.printed)) if outcome.printed else ""
-    return ExerciseReport(name, "stopped" if outcome.stopped else "graded", summary, results, output)
+    return ExerciseReport(name, ExerciseStatus.STOPPED if outcome.stopped else "graded", summary, results, output)
 
 
 def partial_credit(suite: Suite, exercise: str, results: list[CheckResult]) -> str:
@@ -213,17 +214,17 @@ def partial_credit(suite: Suite, exercise: str, results: list[CheckResult]) -> s
     loses only the checks of that detail. Learning checks are property checks that the judge has
     already gated (``after_others``): they did not run unless every other check passed."""
     equation = set(suite.equation_checks_for(exercise))
-    wrong = [r for r in results if r.name in equation and r.status != "passed"]
+    wrong = [r for r in results if r.name in equation and r.status != CheckStatus.PASSED]
     if not wrong:
         return ""
     failed = ", ".join(check_title(r.name) for r in wrong)
     held = 0
     for r in results:
-        if r.name not in equation and r.status == "passed":
-            r.status, r.points, held = "not_counted", 0.0, held + 1
+        if r.name not in equation and r.status == CheckStatus.PASSED:
+            r.status, r.points, held = CheckStatus.NOT_COUNTED, 0.0, held + 1
             r.feedback = f"counts once your values are right (the checks of the equation that did not pass: {failed})"
     half = Fraction(sum(r.possible for r in results)) / 2
-    counted = [r for r in results if r.status == "passed"]
+    counted = [r for r in results if r.status == CheckStatus.PASSED]
     kept = sum(Fraction(r.points) for r in counted)
     if kept > half:
         for r, cents in zip(counted, _shares(half, [Fraction(r.points) for r in counted])):
@@ -235,24 +236,24 @@ def partial_credit(suite: Suite, exercise: str, results: list[CheckResult]) -> s
 
 
 # The order in which a check's failing records are reported: the student's own error first, not run last.
-_SEVERITY = ("error", "failed", "timeout", "not_implemented", "not_run")
+_SEVERITY = (CheckStatus.ERROR, CheckStatus.FAILED, CheckStatus.TIMEOUT, CheckStatus.NOT_IMPLEMENTED, CheckStatus.NOT_RUN)
 
 
 def _verdict(check, records: list[dict], stopped: str) -> CheckResult:
     spec = check.spec
     if not records:
         why = stopped or "the check did not run"
-        return CheckResult(check.name, 0.0, spec.points, spec.visibility, "not_run",
+        return CheckResult(check.name, 0.0, spec.points, spec.visibility, CheckStatus.NOT_RUN,
                            f"{spec.message} [not completed: {why}]")
-    bad = [r for r in records if r["status"] != "passed"]
+    bad = [r for r in records if r["status"] != CheckStatus.PASSED]
     if not bad:
-        return CheckResult(check.name, spec.points, spec.points, spec.visibility, "passed")
+        return CheckResult(check.name, spec.points, spec.points, spec.visibility, CheckStatus.PASSED)
     worst = min(bad, key=lambda r: _SEVERITY.index(r["status"]))  # what the check reports: its worst record
-    if worst["status"] == "not_implemented":
-        return CheckResult(check.name, 0.0, spec.points, spec.visibility, "not_implemented",
+    if worst["status"] == CheckStatus.NOT_IMPLEMENTED:
+        return CheckResult(check.name, 0.0, spec.points, spec.visibility, CheckStatus.NOT_IMPLEMENTED,
                            "not implemented (raises NotImplementedError)")
-    if worst["status"] == "not_run":
-        return CheckResult(check.name, 0.0, spec.points, spec.visibility, "not_run",
+    if worst["status"] == CheckStatus.NOT_RUN:
+        return CheckResult(check.name, 0.0, spec.points, spec.visibility, CheckStatus.NOT_RUN,
                            f"{spec.message} [{worst['detail']}]")
     feedback = spec.message
     show_detail = worst["detail"] and (spec.visibility == "public" or worst["hint"])

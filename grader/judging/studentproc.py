@@ -29,6 +29,7 @@ from grader.judging.printed import Printed, drain
 from grader.judging.wire import torch_if_loaded
 from grader.judging.protocol import DETAIL_CHARS, STARTUP_CPU_S, STARTUP_S, CheckTimeout, StudentError
 from grader.judging.reaper import cpu_of_the_rest, cpu_seconds, kill_tree, uid_for_judge
+from grader.judging.protocol import Event
 
 HIDDEN = ("solutions", "grader/suites", "tests", "build", ".git")  # not readable by submitted code
 MAX_RESTARTS = 3
@@ -103,16 +104,16 @@ class StudentProcess:
         the submission's word, and is taken as its load error)."""
         try:
             first, _ = self._read(deadline_cpu=STARTUP_CPU_S, wall_s=STARTUP_S)
-            if isinstance(first, dict) and first.get("event") == "sandbox_error":
-                return {"event": "sandbox_error", "detail": str(first.get("detail", ""))[:DETAIL_CHARS]}
+            if isinstance(first, dict) and first.get("event") == Event.SANDBOX_ERROR:
+                return {"event": Event.SANDBOX_ERROR, "detail": str(first.get("detail", ""))[:DETAIL_CHARS]}
             if not (isinstance(first, dict) and first.get("event") == "locked"):
                 raise wire.WireError("no start-up message")
             event, _ = self._read(deadline_cpu=STARTUP_CPU_S, wall_s=STARTUP_S)
         except (EOFError, wire.WireError, CheckTimeout, OSError) as err:
-            return {"event": "load_error", "detail": "the process that runs your code ended before it was ready "
+            return {"event": Event.LOAD_ERROR, "detail": "the process that runs your code ended before it was ready "
                                                      f"({self._death(str(err))})"}
-        if not isinstance(event, dict) or event.get("event") not in ("loaded", "load_error"):
-            return {"event": "load_error", "detail": "the process that runs your code sent no start-up message "
+        if not isinstance(event, dict) or event.get("event") not in (Event.LOADED, Event.LOAD_ERROR):
+            return {"event": Event.LOAD_ERROR, "detail": "the process that runs your code sent no start-up message "
                                                      f"({self._death('')})"}
         return {"event": event["event"], "detail": str(event.get("detail", ""))[:DETAIL_CHARS]}
 
@@ -128,7 +129,7 @@ class StudentProcess:
         self.restarts += 1
         self.stop()
         event = self.start()
-        if event.get("event") != "loaded":
+        if event.get("event") != Event.LOADED:
             raise StudentError(f"your cell could not be run again: {event.get('detail', '')}")
         self.budget_start = self.cpu_time()  # the new process's start-up is not the check's
 
