@@ -20,6 +20,7 @@ for one notebook are both graded and both flagged ``duplicate``; the instructor 
 
 from __future__ import annotations
 
+import dataclasses
 import glob
 import os
 import re
@@ -30,8 +31,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from grader.authoring.registry import Suite
-from grader.judging.runner import (CheckResult, ExerciseReport, SubmissionReport, _peek_notebook, grade_exercise,
-                           identify_suite, open_submission)
+from grader.judging.extract import Submission
+from grader.judging.protocol import CheckStatus, ExerciseStatus
+from grader.judging.runner import ExerciseReport, SubmissionReport, all_failed, grade_exercise, open_submission
 
 SUFFIXES = (".ipynb", ".py")
 
@@ -44,6 +46,9 @@ class Item:
     suite: Suite | None  # None: it answers no known notebook
     student: str
     duplicate_of: tuple[str, ...] = ()  # the other files of this student for this notebook
+    # What :func:`plan` read: the parsed exercises, or the report of a file that cannot be graded (the
+    # grading step uses it, so that each file is parsed once); None: read it when grading.
+    opened: Submission | SubmissionReport | None = None
 
 
 @dataclass
@@ -130,8 +135,8 @@ def plan(args: Iterable[str], notebook: str | None = None, extended: bool | None
     roots = [Path(a) for a in args if Path(a).is_dir()]
     items = []
     for f in files:
-        suite = identify_suite(f, notebook if notebook else _peek_notebook(f), extended)
-        items.append(Item(f, suite, student_folder(f, roots) or student_of(f, suite)))
+        suite, sub, failed = open_submission(f, notebook if notebook else None, extended)
+        items.append(Item(f, suite, student_folder(f, roots) or student_of(f, suite), opened=sub or failed))
     groups: dict[tuple[str, str], list[int]] = defaultdict(list)
     for i, it in enumerate(items):
         if it.suite is not None:
@@ -140,7 +145,7 @@ def plan(args: Iterable[str], notebook: str | None = None, extended: bool | None
         if len(idx) > 1:
             for i in idx:
                 others = tuple(str(items[j].path) for j in idx if j != i)
-                items[i] = Item(items[i].path, items[i].suite, items[i].student, others)
+                items[i] = dataclasses.replace(items[i], duplicate_of=others)
     return Plan(items, messages)
 
 
@@ -150,7 +155,7 @@ def status_of(report: SubmissionReport, item: Item) -> tuple[str, str]:
         return "unknown_notebook", report.error
     if report.error:
         return "unreadable", report.error
-    broken = [e for e in report.exercises if e.status == "sandbox_error"]
+    broken = [e for e in report.exercises if e.status == ExerciseStatus.SANDBOX_ERROR]
     if broken:
         return "grader_error", "; ".join(f"{e.name}: {e.summary}" for e in broken) + \
             " -- the grader's problem, not the student's: fix the set-up and grade this submission again"
@@ -163,9 +168,7 @@ def status_of(report: SubmissionReport, item: Item) -> tuple[str, str]:
 def _crashed(suite: Suite, name: str, err: BaseException) -> ExerciseReport:
     """A grader bug must not cost the batch: the exercise is reported as not graded."""
     msg = f"not graded: the grader failed on this exercise ({type(err).__name__}: {err})"
-    return ExerciseReport(name, "sandbox_error", msg,
-                          [CheckResult(c.name, 0.0, c.spec.points, c.spec.visibility, "not_run", msg)
-                           for c in suite.checks_for(name)])
+    return ExerciseReport(name, ExerciseStatus.SANDBOX_ERROR, msg, all_failed(suite, name, CheckStatus.NOT_RUN, msg))
 
 
 def grade_batch(items: list[Item], jobs: int | None = None, extended: bool | None = None,
@@ -199,8 +202,12 @@ def grade_batch(items: list[Item], jobs: int | None = None, extended: bool | Non
     pool = ThreadPoolExecutor(max_workers=jobs, thread_name_prefix="grader")
     try:
         for i, item in enumerate(items):
-            notebook = item.suite.notebook if item.suite is not None else None
-            suite, sub, failed = open_submission(item.path, notebook, extended)
+            if item.opened is not None and extended is None:  # as plan read it (the tier plan loaded)
+                sub = item.opened if isinstance(item.opened, Submission) else None
+                suite, failed = item.suite, None if sub is not None else item.opened
+            else:
+                notebook = item.suite.notebook if item.suite is not None else None
+                suite, sub, failed = open_submission(item.path, notebook, extended)
             if failed is not None:
                 finish(i, failed)
                 continue

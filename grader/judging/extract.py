@@ -72,6 +72,30 @@ def read_submission(path: Path, exercises: tuple[str, ...]) -> Submission:
     """Parse ``path`` and locate each of ``exercises``; raises SubmissionError, and nothing else,
     whatever the file holds (the file is the student's: deep nesting, huge numbers, pathological
     code). A cell that cannot be parsed costs the exercises it defines, as a syntax error does."""
+    return parse_submission(path).locate(exercises)
+
+
+@dataclass
+class ParsedFile:
+    """A submission read and cut into chunks, before its exercises are located: what a batch's
+    plan learns the notebook from and the grading step then uses, so that each file is parsed once."""
+
+    path: Path
+    notebook: str | None  # the notebook id found in metadata, if any
+    chunks: list[_Chunk]
+
+    def locate(self, exercises: tuple[str, ...]) -> Submission:
+        sub = Submission(self.path, notebook=self.notebook)
+        found: dict[str, Exercise] = {}
+        for chunk in self.chunks:
+            _scan(chunk, exercises, found, sub.imports)
+        for name in exercises:
+            sub.exercises[name] = found.get(name, Exercise(name, Status.MISSING))
+        return sub
+
+
+def parse_submission(path: Path) -> ParsedFile:
+    """Read ``path`` and cut it into chunks (see :func:`read_submission`); raises SubmissionError only."""
     path = Path(path)
     if not path.exists():
         raise SubmissionError(f"{path}: no such file")
@@ -84,19 +108,14 @@ def read_submission(path: Path, exercises: tuple[str, ...]) -> Submission:
         text = path.read_text(encoding="utf-8")
     except (UnicodeDecodeError, OSError) as err:
         raise SubmissionError(f"{path}: cannot be read as UTF-8 text ({err.__class__.__name__})") from err
-    sub = Submission(path)
+    notebook = None
     if path.suffix == ".ipynb":
-        chunks, sub.notebook = _notebook_chunks(path, text)
+        chunks, notebook = _notebook_chunks(path, text)
     elif path.suffix == ".py":
         chunks = _python_chunks(text)
     else:
         raise SubmissionError(f"{path}: expected a .ipynb notebook or a .py file")
-    found: dict[str, Exercise] = {}
-    for chunk in chunks:
-        _scan(chunk, exercises, found, sub.imports)
-    for name in exercises:
-        sub.exercises[name] = found.get(name, Exercise(name, Status.MISSING))
-    return sub
+    return ParsedFile(path, notebook, chunks)
 
 
 def _notebook_chunks(path: Path, text: str) -> tuple[list[_Chunk], str | None]:

@@ -20,7 +20,7 @@ from fractions import Fraction
 from pathlib import Path
 
 from grader.checks import check_title, time_scale
-from grader.judging.extract import Exercise, Status, Submission, SubmissionError, read_submission
+from grader.judging.extract import Exercise, Status, Submission, SubmissionError, parse_submission
 from grader.judging.printed import describe as describe_output
 from grader.authoring.registry import Suite, load_suite, suite_for_notebook, suite_keys
 from grader.judging.launcher import run_judge
@@ -105,22 +105,25 @@ def open_submission(path: str | Path, notebook: str | None = None, extended: boo
     notebook's possible points, every check "not run" with the reason -- never 0 of 0, so that a
     gradebook's totals and a cohort's pass rates count it."""
     path = Path(path)
-    meta_notebook = _peek_notebook(path) if notebook is None else notebook
+    try:
+        parsed, problem = parse_submission(path), ""
+    except SubmissionError as err:  # the file decides nothing then; its name may still tell the notebook
+        parsed, problem = None, str(err)
+    meta_notebook = notebook if notebook is not None else parsed.notebook if parsed is not None else None
     suite = identify_suite(path, meta_notebook, extended)
     if suite is None:
         known = ", ".join(k[2:] for k in suite_keys())
         return None, None, SubmissionReport(str(path), None, f"{path}: cannot tell which notebook this answers "
                                             f"(name the file after one of: {known}, or pass --notebook)")
-    try:
-        return suite, read_submission(path, suite.exercises), None
-    except SubmissionError as err:
-        return suite, None, unreadable_report(path, suite, str(err))
+    if parsed is None:
+        return suite, None, unreadable_report(path, suite, problem)
+    return suite, parsed.locate(suite.exercises), None
 
 
 def unreadable_report(path: str | Path, suite: Suite, reason: str) -> SubmissionReport:
     """0 of ``suite``'s possible points, with ``reason`` on every exercise."""
     report = SubmissionReport(str(path), suite.notebook, reason)
-    report.exercises = [ExerciseReport(name, ExerciseStatus.UNREADABLE, reason, _all_failed(suite, name, CheckStatus.NOT_RUN, reason))
+    report.exercises = [ExerciseReport(name, ExerciseStatus.UNREADABLE, reason, all_failed(suite, name, CheckStatus.NOT_RUN, reason))
                         for name in suite.exercises]
     return report
 
@@ -140,16 +143,8 @@ def grade(path: str | Path, notebook: str | None = None, jobs: int = 2,
     return report
 
 
-def _peek_notebook(path: Path) -> str | None:
-    if path.suffix != ".ipynb" or not path.is_file():
-        return None
-    try:
-        return read_submission(path, ()).notebook
-    except SubmissionError:
-        return None
-
-
-def _all_failed(suite: Suite, name: str, status: str, feedback: str) -> list[CheckResult]:
+def all_failed(suite: Suite, name: str, status: CheckStatus, feedback: str) -> list[CheckResult]:
+    """Every check of exercise ``name``, 0 points, with ``status`` and ``feedback``."""
     return [CheckResult(c.name, 0.0, c.spec.points, c.spec.visibility, status, feedback)
             for c in suite.checks_for(name)]
 
@@ -158,13 +153,13 @@ def grade_exercise(suite: Suite, sub: Submission, ex: Exercise) -> ExerciseRepor
     name = ex.name
     if ex.status is Status.MISSING:
         msg = f"no function `{name}` found in the submission"
-        return ExerciseReport(name, ExerciseStatus.MISSING, msg, _all_failed(suite, name, CheckStatus.NOT_RUN, msg))
+        return ExerciseReport(name, ExerciseStatus.MISSING, msg, all_failed(suite, name, CheckStatus.NOT_RUN, msg))
     if ex.status is Status.NOT_IMPLEMENTED:
         msg = "not implemented (the function still raises NotImplementedError)"
-        return ExerciseReport(name, ExerciseStatus.NOT_IMPLEMENTED, msg, _all_failed(suite, name, CheckStatus.NOT_IMPLEMENTED, msg))
+        return ExerciseReport(name, ExerciseStatus.NOT_IMPLEMENTED, msg, all_failed(suite, name, CheckStatus.NOT_IMPLEMENTED, msg))
     if ex.status is Status.SYNTAX_ERROR:
         msg = f"{ex.error} in {ex.where}; fix it and run the cell before submitting"
-        return ExerciseReport(name, ExerciseStatus.SYNTAX_ERROR, msg, _all_failed(suite, name, CheckStatus.NOT_RUN, msg))
+        return ExerciseReport(name, ExerciseStatus.SYNTAX_ERROR, msg, all_failed(suite, name, CheckStatus.NOT_RUN, msg))
 
     checks = suite.checks_for(name)
     scale = time_scale()
@@ -173,11 +168,11 @@ def grade_exercise(suite: Suite, sub: Submission, ex: Exercise) -> ExerciseRepor
                         time_scale=scale)
     if outcome.sandbox_error:
         msg = f"not graded: the grader could not lock in the student process ({outcome.load_error})"
-        return ExerciseReport(name, ExerciseStatus.SANDBOX_ERROR, msg, _all_failed(suite, name, CheckStatus.NOT_RUN, msg))
+        return ExerciseReport(name, ExerciseStatus.SANDBOX_ERROR, msg, all_failed(suite, name, CheckStatus.NOT_RUN, msg))
     if not outcome.loaded:
         why = outcome.load_error or outcome.stopped or "the grader stopped before running any check"
         msg = f"your cell ({ex.where}) could not be run on its own: {why}"
-        return ExerciseReport(name, ExerciseStatus.LOAD_ERROR, msg, _all_failed(suite, name, CheckStatus.NOT_RUN, msg))
+        return ExerciseReport(name, ExerciseStatus.LOAD_ERROR, msg, all_failed(suite, name, CheckStatus.NOT_RUN, msg))
 
     by_check: dict[str, list[dict]] = {}
     for rec in outcome.records:
