@@ -1,6 +1,18 @@
 """The course's auto-grader: hidden checks judged outside the student's process, and in-notebook self-checks.
 
-``from grader import check`` in a notebook; ``grader check`` on the command line.
+Three things are called "check":
+
+* a *check* is one test function of a suite (``grader/suites/nbNN_*/test_*.py``), declared with the
+  ``@check(points=..., visibility=...)`` decorator of :mod:`grader.checks` (the suites' API);
+* ``check("name")`` in a notebook (``from grader import check``) runs the public checks of one
+  exercise in the student's own kernel (:mod:`grader.authoring.notebook`);
+* ``grader check FILES`` on the command line grades submissions (:mod:`grader.cli`).
+
+The package: :mod:`grader.judging` grades one submission (extract it, one judge per exercise behind
+the trust boundary, points), :mod:`grader.cohort` grades and reports on many, :mod:`grader.authoring`
+builds what students get (stubs, solved notebooks, the bundle) and reads the suites' catalogue;
+:mod:`grader.checks` and :mod:`grader.testnets` are what the suites import; the command line and the
+set-up doctor are :mod:`grader.cli` and :mod:`grader.doctor`.
 """
 
 from pathlib import Path

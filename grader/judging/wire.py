@@ -5,14 +5,15 @@ array bytes that the header points into (``"b": [offset, nbytes]``). Arrays are 
 ``np.frombuffer`` from a dtype on an allow-list, after checking that shape, dtype and byte count
 agree; nothing is unpickled, and no class is ever looked up by a name the student sent.
 
-Values, judge -> student (:class:`Encoder`, :func:`decode_trusted`): numbers, strings, lists,
+Values, judge -> student (:class:`Encoder`, :class:`TrustedDecoder`; networks sent before are kept
+by :class:`ModuleCache` and sent again only as a key): numbers, strings, lists,
 tuples, dicts, NumPy arrays and Generators, torch tensors and Generators, named tuples and plain
 objects (a :class:`course.mdp.TabularMDP`), and ``nn.Module`` s, rebuilt from their class, plain
 attributes, parameters, buffers and submodules (so the class must be importable in the student
 process: torch, ``course`` or :mod:`grader.testnets`). Every mutable object gets a reference
 number, so that the student side can report, after the call, what became of each one.
 
-Values, student -> judge (:func:`encode_answer`, :class:`AnswerDecoder`): the same plain data;
+Values, student -> judge (:class:`AnswerEncoder`, :class:`AnswerDecoder`): the same plain data;
 an object the student returns that is one of the arguments comes back as a reference to the
 judge's own object; any other object as an :class:`Opaque` placeholder that only carries its
 type's name.
