@@ -31,7 +31,7 @@ from grader.cli import main as cli_main
 from grader.cohort.gradebook import FORMULA_START, Gradebook, read_rows
 from grader.cohort.gradebook import key as gradebook_key
 from grader.cohort.gradescope_run import results as gradescope_results
-from grader.authoring.registry import load_suite
+from grader.authoring.registry import load_suite, suite_keys
 from grader.cohort.report import format_text
 from grader.judging.runner import grade
 
@@ -182,6 +182,20 @@ def _survivors() -> list[str]:
 # depends on the notebook's own suite (its reference answers to steal, its comparisons to patch). The sandbox is
 # one for all notebooks, and each grading of a hostile exercise restarts the student process once per check, so
 # the full matrix would cost minutes of CI for no new evidence.
+def test_every_suite_has_hostile_coverage():
+    """Each notebook's suite is attacked: a suite with no entry in TARGETS (a new notebook) gets no hostile
+    submission at all, so it fails here, by name; each entry names two exercises of its suite (the
+    attacked one and the honest bystander) and the imports its submissions need."""
+    missing = sorted(set(suite_keys()) - set(TARGETS))
+    assert not missing, f"no hostile-submission target for {missing}: add (exercise, bystander, imports) to TARGETS"
+    assert not set(TARGETS) - set(suite_keys()), "a target for a suite that does not exist"
+    for key, (name, bystander, imports) in TARGETS.items():
+        exercises = load_suite(key).exercises
+        assert name in exercises and bystander in exercises and name != bystander, key
+        assert "import numpy as np" in imports, key
+    assert {key for key, _ in CASES} == set(TARGETS)  # and every target is attacked
+
+
 EVERY_ATTACK = ("nb01_mdp", "nb07_td3")
 PER_SUITE_ATTACKS = ("read_the_reference", "patch_comparisons")
 CASES = [(key, attack) for key in TARGETS for attack in ATTACKS
