@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from grader.authoring.registry import load_suite
+from grader.authoring.registry import load_suite, suite_keys
 from grader.judging.runner import grade
 
 PRELUDES = {"01_mdp": "import numpy as np\n\n", "02_tabular_q_learning": "import numpy as np\n\n"}
@@ -357,6 +357,14 @@ def test_a_wrong_equation_keeps_at_most_half(graded, notebook, exercise, bug, so
     assert wrong, f"{bug}: a wrong equation that passes every check of the equation ({ex.points:g} points)"
     assert ex.points <= half + 1e-9, f"{bug}: {ex.points:g} points, more than half ({half:g})"
     assert not [c.name for c in ex.checks if c.name not in equation and c.points > 0]
+
+
+def test_every_exercise_of_every_suite_has_bug_cases():
+    """A new notebook's suite gets its cases from a buggy_nbNN.py beside this file (found by name); an
+    exercise with no wrong answer to catch is named here."""
+    missing = [f"{key[2:]}: {ex}" for key in suite_keys() for ex in load_suite(key).exercises
+               if not any(b[0] == key[2:] and b[1] == ex for b in BUGS)]
+    assert not missing, f"exercises with no bug case (add them to tests/grader/buggy_nbNN.py): {missing}"
 
 
 def test_details_name_bugs():
