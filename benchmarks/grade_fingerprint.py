@@ -73,27 +73,34 @@ def main(argv=None) -> int:
             path.write_text(source)
             names[str(path)] = name
             only_exercise[str(path)] = exercise
-        out = io.StringIO()
-        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
-            grader_main(["check", *names, "--json", "--jobs", str(args.jobs)])
-        reports = json.loads(out.getvalue())
-        by_path = {r["path"]: r for r in reports}
-        for path, name in names.items():
-            r = by_path[path]
-            print(f"=== {name}: notebook {r['notebook']}: {r['points']:g} / {r['possible']:g}"
-                  + (f"  error: {r['error'].replace(str(tmp), 'TMP')}" if r["error"] else ""))
-            for ex in r["exercises"]:
-                if path in only_exercise and ex["name"] != only_exercise[path]:
-                    print(f"  {ex['name']}: {ex['points']:g} / {ex['possible']:g} {ex['status']}")
-                    continue
-                print(f"  {ex['name']}: {ex['points']:g} / {ex['possible']:g} {ex['status']} -- "
-                      f"{ex['summary'].replace(str(tmp), 'TMP')}")
-                for c in ex["checks"]:
-                    print(f"    {c['name']} {c['status']} {c['points']:g}/{c['possible']:g} {c['visibility']}"
-                          + (f": {c['feedback'].replace(str(tmp), 'TMP')}" if c["feedback"] else ""))
-                for line in ex["output"].splitlines():
-                    print(f"    | {line.replace(str(tmp), 'TMP')}")
+        # one `grader check` per notebook, printed as each is done (a long run shows its progress)
+        by_notebook: dict[str, list[str]] = {}
+        for path in names:  # every submission's file name starts with its notebook's number
+            by_notebook.setdefault(Path(path).stem[:2], []).append(path)
+        for group in sorted(by_notebook):
+            out = io.StringIO()
+            with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
+                grader_main(["check", *by_notebook[group], "--json", "--jobs", str(args.jobs)])
+            by_path = {r["path"]: r for r in json.loads(out.getvalue())}
+            for path in by_notebook[group]:
+                _print(names[path], by_path[path], only_exercise.get(path), str(tmp))
+            sys.stdout.flush()
     return 0
+
+
+def _print(name: str, r: dict, only: str | None, tmp: str) -> None:
+    print(f"=== {name}: notebook {r['notebook']}: {r['points']:g} / {r['possible']:g}"
+          + (f"  error: {r['error'].replace(tmp, 'TMP')}" if r["error"] else ""))
+    for ex in r["exercises"]:
+        if only is not None and ex["name"] != only:
+            print(f"  {ex['name']}: {ex['points']:g} / {ex['possible']:g} {ex['status']}")
+            continue
+        print(f"  {ex['name']}: {ex['points']:g} / {ex['possible']:g} {ex['status']} -- {ex['summary'].replace(tmp, 'TMP')}")
+        for c in ex["checks"]:
+            print(f"    {c['name']} {c['status']} {c['points']:g}/{c['possible']:g} {c['visibility']}"
+                  + (f": {c['feedback'].replace(tmp, 'TMP')}" if c["feedback"] else ""))
+        for line in ex["output"].splitlines():
+            print(f"    | {line.replace(tmp, 'TMP')}")
 
 
 if __name__ == "__main__":
