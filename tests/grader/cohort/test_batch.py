@@ -27,7 +27,7 @@ from grader.authoring.registry import load_suite
 # The module compares a batch's wall time on 1 and 2 jobs: it runs alone, after the parallel tests.
 pytestmark = pytest.mark.serial
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 NB01 = REPO / "notebooks" / "01_mdp.ipynb"
 SUITE = load_suite("nb01_mdp")
 UNMASKED = """import numpy as np

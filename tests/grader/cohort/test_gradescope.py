@@ -17,7 +17,7 @@ from grader.authoring import build
 from grader.cohort.gradescope import TORCH_CPU_INDEX, setup_sh, write_autograder
 from grader.authoring.registry import load_suite
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 NB01 = REPO / "notebooks" / "01_mdp.ipynb"
 SUITE = load_suite("nb01_mdp")
 VISIBILITIES = {"visible", "hidden", "after_due_date", "after_published"}

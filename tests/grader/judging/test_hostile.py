@@ -35,7 +35,7 @@ from grader.authoring.registry import load_suite, suite_keys
 from grader.cohort.report import format_text
 from grader.judging.runner import grade
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 
 # notebook key -> (attacked exercise, bystander exercise, notebook imports)
 TARGETS = {
