@@ -17,6 +17,10 @@ from __future__ import annotations
 
 import torch
 
+# What this module answers (grader/release.py: it ships once these notebooks are closed): GAE itself,
+# and with lam = 1 the bootstrapped reward-to-go.
+ANSWERS = {"04_reinforce": ("reward_to_go",), "09_a2c_gae": ("gae_advantages",)}
+
 
 @torch.no_grad()
 def gae(rewards: torch.Tensor, values: torch.Tensor, next_values: torch.Tensor, terminated: torch.Tensor,

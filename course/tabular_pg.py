@@ -34,6 +34,10 @@ import numpy as np
 
 from course.mdp import ACTIONS, TabularMDP
 
+# What this module answers (grader/release.py: it ships once notebook 01 is closed): policy_values is
+# policy evaluation by a linear solve.
+ANSWERS = {"01_mdp": ("policy_evaluation",)}
+
 UP, RIGHT, DOWN, LEFT = range(4)  # course.mdp.ACTIONS' order
 
 

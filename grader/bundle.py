@@ -7,6 +7,11 @@ grader with its public checks, the set-up files -- and removes, with one
 Nothing else changes: the in-notebook ``check()`` then runs exactly the public checks that the
 full grader runs.
 
+``grader bundle OUT --through NN`` is the release through notebook NN (:mod:`grader.release`):
+notebooks 01..NN and their suites, and only the course modules that answer no exercise of a
+notebook still open (``--open-from KK``: notebooks KK..NN are open; by default NN alone). Without
+``--through`` the bundle is the release through the last notebook.
+
 Its README is the student's (``docs/student_README.md``: set-up, the notebooks, ``check()``,
 handing in, ``grader doctor``), not the repository's, whose instructor and contributor sections
 name commands that need what the bundle leaves out (``grader solve``, ``./dev test``). The table
@@ -21,6 +26,7 @@ from pathlib import Path
 
 from grader import REPO_ROOT
 from grader.registry import SUITES_DIR, check_decorator, load_suite
+from grader.release import Release, notebook_names, number, release
 
 SHIPPED = ("course", "grader", "notebooks", "pyproject.toml", "dev")
 STUDENT_README = REPO_ROOT / "docs" / "student_README.md"
@@ -70,24 +76,44 @@ def notebooks_table(readme: str) -> str:
     return "\n".join(lines[start:end])
 
 
-def student_readme() -> str:
-    table = notebooks_table((REPO_ROOT / "README.md").read_text())
-    return STUDENT_README.read_text().replace("{notebooks}", table)
+def student_readme(through: int | None = None) -> str:
+    """The student's README, its table of notebooks cut after notebook ``through``."""
+    rows = notebooks_table((REPO_ROOT / "README.md").read_text()).split("\n")
+    head, body = rows[:2], rows[2:]
+    if through is not None:
+        body = [row for row in body if int(row.split("|")[1]) <= through]
+    return STUDENT_README.read_text().replace("{notebooks}", "\n".join(head + body))
 
 
-def write_bundle(out: Path) -> Path:
+def _released(rel: Release, name: str, path: Path) -> bool:
+    """Whether ``path`` (under the shipped folder ``name``) belongs to the release."""
+    if name == "notebooks" and path.suffix == ".ipynb":
+        return path.stem in rel.notebooks
+    if name == "course" and path.suffix == ".py" and path.parent == REPO_ROOT / "course":
+        return path.stem in rel.course_modules
+    if name == "grader" and path.parent == SUITES_DIR and path.name[:2] == "nb":
+        return number(path.name) <= rel.through
+    return True
+
+
+def write_bundle(out: Path, through: int | None = None, first_open: int | None = None) -> Path:
     out = Path(out)
     if out.exists():
         raise FileExistsError(f"{out} exists; choose a new folder")
-    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", ".ipynb_checkpoints")
+    rel = release(number(notebook_names()[-1]) if through is None else through, first_open)
+    junk = shutil.ignore_patterns("__pycache__", "*.pyc", ".ipynb_checkpoints")
+
     for name in SHIPPED:
         src = REPO_ROOT / name
         if src.is_dir():
+            def ignore(folder, names, name=name):
+                return set(junk(folder, names)) | {
+                    n for n in names if not _released(rel, name, Path(folder) / n)}
             shutil.copytree(src, out / name, ignore=ignore)
         else:
             out.mkdir(parents=True, exist_ok=True)
             shutil.copy2(src, out / name)
-    (out / "README.md").write_text(student_readme())
+    (out / "README.md").write_text(student_readme(rel.through))
     for file in (out / "grader" / SUITES_DIR.name).rglob("test_*.py"):
         file.write_text(strip_hidden_checks(file.read_text()))
     for init in (out / "grader" / SUITES_DIR.name).glob("nb*/__init__.py"):

@@ -15,7 +15,8 @@
     grader solve [NOTEBOOK...]      write solved notebooks (default: all) to build/solved/
     grader stubs [--write] [NB...]  check (or rewrite) the student stubs against solutions/
     grader list                     the suites, their exercises and points
-    grader bundle OUT               write the student bundle (no solutions, no hidden checks)
+    grader bundle OUT [--through NN]  write the student bundle (no solutions, no hidden checks;
+                                    notebooks 01..NN and no course module answering an open one)
 
 Exit status of ``check``: 0 when grading ran -- an unreadable or broken submission is graded
 too, with 0 of its notebook's points and the reason --, 2 on a usage error (nothing to grade,
@@ -221,8 +222,17 @@ def _cmd_list(args) -> int:
 
 def _cmd_bundle(args) -> int:
     from grader.bundle import write_bundle
+    from grader.release import release
 
-    print(write_bundle(Path(args.out)))
+    try:
+        rel = release(args.through, args.open_from) if args.through else None
+    except ValueError as e:
+        print(f"grader bundle: {e}", file=sys.stderr)
+        return 2
+    print(write_bundle(Path(args.out), args.through and rel.through, args.open_from and rel.first_open))
+    if rel is not None:
+        print(f"notebooks {rel.notebooks[0][:2]}-{rel.notebooks[-1][:2]}; withheld from course/: "
+              + (", ".join(f"{m} ({why})" for m, why in rel.withheld.items()) or "nothing"))
     return 0
 
 
@@ -286,6 +296,9 @@ def main(argv: list[str] | None = None) -> int:
     p.set_defaults(func=_cmd_list)
     p = sub.add_parser("bundle", help="write the student bundle: no solutions, no hidden checks")
     p.add_argument("out", help="a new folder")
+    p.add_argument("--through", metavar="NN", help="release notebooks 01..NN only (default: all)")
+    p.add_argument("--open-from", metavar="KK", help="notebooks KK..NN are still open (default: NN alone); "
+                   "a course module answering an open notebook's exercise is withheld")
     p.set_defaults(func=_cmd_bundle)
     args = parser.parse_args(argv)
     return args.func(args)
