@@ -52,6 +52,18 @@ def _cmd_check(args) -> int:
     if args.jobs is not None and args.jobs < 1:
         print("grader check: --jobs must be at least 1", file=sys.stderr)
         return 2
+    from grader import world
+
+    if args.unsafe:
+        os.environ[world.UNSAFE_ENV] = "1"
+        print("grader check: --unsafe: submitted code runs without the whitelisted world (grader.world)",
+              file=sys.stderr)
+    else:
+        ok, why = world.available()
+        if not ok:
+            print(f"grader check: this machine does not let the grader isolate submitted code ({why}); "
+                  "refusing to grade (--unsafe grades with less isolation)", file=sys.stderr)
+            return 2
     batch = plan(args.paths, notebook=args.notebook)
     for message in batch.messages:
         print(message, file=sys.stderr)
@@ -250,6 +262,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--similarity", action="store_true",
                    help="after the batch, the similarity report of the same files (beside --gradebook: "
                         "grades.csv -> grades.similarity/; else in similarity/)")
+    p.add_argument("--unsafe", action="store_true",
+                   help="grade even where the kernel refuses the namespaces that isolate submitted code "
+                        "(less isolation: no private network, files or processes)")
     p.set_defaults(func=_cmd_check)
     from grader.similarity import THRESHOLD
 

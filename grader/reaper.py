@@ -66,15 +66,23 @@ def cpu_seconds(pid: int) -> float:
         return 0.0
 
 
-def cpu_of_the_rest(pid: int, uid: int | None) -> float:
+def cpu_of_the_rest(pid: int, uid: int | None, pidns: str | None = None) -> float:
     """CPU time of every other process ``pid`` started that no one has waited for yet (a waited one is
-    in its waiter's count), zombies included: as root, those of user ``uid`` (no process can leave
-    it); otherwise those of ``pid``'s session (``pid`` leads one)."""
+    in its waiter's count), zombies included: those in PID namespace ``pidns`` if given (no process can
+    leave it; see grader.world); else, as root, those of user ``uid`` (no process can leave it);
+    otherwise those of ``pid``'s session (``pid`` leads one)."""
     total = 0.0
     for other in _pids():
         if other == pid:
             continue
         try:
+            if pidns is not None:
+                if os.readlink(f"/proc/{other}/ns/pid") != pidns:
+                    continue
+                with open(f"/proc/{other}/stat", "rb") as f:
+                    fields = f.read().rsplit(b")", 1)[1].split()
+                total += sum(int(x) for x in fields[11:15]) / _CLK_TCK
+                continue
             if uid is not None:
                 with open(f"/proc/{other}/status", "rb") as f:
                     mine = any(line.startswith(b"Uid:") and int(line.split()[1]) == uid for line in f)

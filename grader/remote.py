@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-from grader import REPO_ROOT, wire
+from grader import REPO_ROOT, wire, world
 from grader.printed import Printed, drain
 from grader.wire import torch_if_loaded
 from grader.protocol import DETAIL_CHARS, CheckTimeout, StudentError
@@ -34,6 +34,7 @@ HIDDEN = ("solutions", "grader/suites", "tests", "build", ".git")  # not readabl
 F_SETPIPE_SZ = 1031
 STARTUP_CPU_S = 60.0  # importing torch and the cell
 MAX_RESTARTS = 3
+CGROUP_PIDS = 256  # processes and threads of one student process, all together
 REST_SCAN_S = 0.5
 
 
@@ -49,7 +50,9 @@ class StudentProcess:
         self.job = {"exercise": exercise, "source": source, "imports": imports, "filename": self.filename,
                     "memory_mb": memory_mb, "cpu_s": int(cpu_s + STARTUP_CPU_S), "judge_pid": os.getpid(),
                     "uid": student_uid(), "hide": [str(REPO_ROOT / h) for h in HIDDEN] + list(hide),
-                    "reach": [str(REPO_ROOT)]}
+                    "reach": [str(REPO_ROOT)], "world": world.wanted()}
+        self.cgroup: world.Cgroup | None = None  # where the machine gives one: CPU, memory, kill (grader.world)
+        self._pidns: str | None = None
         self.proc: subprocess.Popen | None = None
         self.restarts = 0
         self.budget_s = float("inf")  # CPU seconds the current check may still use
@@ -105,6 +108,16 @@ class StudentProcess:
             os.close(req_r)
             os.close(ans_w)
         self.req, self.ans, self.out = req_w, ans_r, out_r
+        self._pidns = None
+        if os.geteuid() == 0:  # before it reads its job, so everything it starts is in the cgroup
+            self.cgroup = world.Cgroup.create(f"grader-student-{self.proc.pid}", self.job["memory_mb"] << 20,
+                                              CGROUP_PIDS)
+            if self.cgroup is not None:
+                try:
+                    self.cgroup.add(self.proc.pid)
+                except OSError:
+                    self.cgroup.remove()
+                    self.cgroup = None
         wire.write_frame(self.req, {**self.job, "workdir": workdir})
 
     def wait_started(self) -> dict:
@@ -155,7 +168,12 @@ class StudentProcess:
                 except OSError:
                     pass
         self.req = self.ans = self.out = None
+        if self.cgroup is not None:
+            self.cgroup.kill()
         kill_tree(self.proc, self.job["uid"])
+        if self.cgroup is not None:
+            self.cgroup.remove()
+            self.cgroup = None
         self.proc = None
         self._rest_at, self._rest_cpu = float("-inf"), 0.0
         shutil.rmtree(self.workdir, ignore_errors=True)
@@ -167,9 +185,17 @@ class StudentProcess:
         is counted too)."""
         if self.proc is None:
             return 0.0
+        if self.cgroup is not None:  # every process it started, waited for or not, gone or not
+            return self.cgroup.cpu_s()
         now = time.monotonic()
         if now - self._rest_at > REST_SCAN_S:  # a scan of /proc: at most twice a second
-            self._rest_at, self._rest_cpu = now, cpu_of_the_rest(self.proc.pid, self.job["uid"])
+            if self.job["world"] and self._pidns is None:
+                try:  # the PID namespace its pid 1 lives in (grader.world)
+                    ns = os.readlink(f"/proc/{self.proc.pid}/ns/pid_for_children")
+                    self._pidns = ns if ns != os.readlink("/proc/self/ns/pid") else None
+                except OSError:
+                    pass
+            self._rest_at, self._rest_cpu = now, cpu_of_the_rest(self.proc.pid, self.job["uid"], self._pidns)
         return cpu_seconds(self.proc.pid) + self._rest_cpu
 
     def begin_check(self, cpu_budget_s: float, title: str = "", public: bool = False) -> None:

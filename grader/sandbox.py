@@ -75,7 +75,8 @@ def run_judge(suite_path: Path, exercise: str, source: str, imports: list[str], 
 
 def _judge_env(tmp: str) -> dict[str, str]:
     keep = ("PATH", "LANG", "LC_ALL", "VIRTUAL_ENV", "COURSE_FAST", "MUJOCO_GL",
-            "OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE")  # the last two: machine-specific BLAS fixes
+            "OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE",  # these two: machine-specific BLAS fixes
+            "GRADER_UNSAFE_NO_WORLD")  # grader check --unsafe (grader.world)
     env = {k: v for k, v in os.environ.items() if k in keep}
     env.update(PYTHONPATH=str(REPO_ROOT), HOME=tmp, TMPDIR=tmp, PYTHONDONTWRITEBYTECODE="1",
                PYTEST_DISABLE_PLUGIN_AUTOLOAD="1", MPLBACKEND="Agg", COURSE_PROGRESS="0",

@@ -41,7 +41,18 @@ def lock_in(job: dict) -> None:
     work does not."""
     libc = ctypes.CDLL(None, use_errno=True)
     uid = job.get("uid")
-    if os.geteuid() == 0 and uid:
+    if job.get("world"):  # the whitelisted world (grader.world); this process ends there, its pid 1 goes on
+        if os.getppid() != job.get("judge_pid", os.getppid()):
+            os._exit(1)  # the judge is already gone
+        libc.prctl(PR_SET_PDEATHSIG, 9, 0, 0, 0)
+        if os.geteuid() == 0 and uid:
+            resource.setrlimit(resource.RLIMIT_NPROC, (job.get("max_procs", 64),) * 2)
+            _refuse_an_account(uid)
+        from grader import REPO_ROOT, world
+
+        world.enter(REPO_ROOT, uid if os.geteuid() == 0 else None)
+        job = {**job, "judge_pid": os.getppid()}  # pid 1's parent: the waiting process, outside (seen as 0)
+    elif os.geteuid() == 0 and uid:
         if libc.unshare(CLONE_NEWNS) != 0:
             raise OSError(ctypes.get_errno(), "unshare(CLONE_NEWNS) failed")
         if libc.mount(b"none", b"/", None, MS_REC | MS_PRIVATE, None) != 0:
@@ -328,7 +339,7 @@ def main(fds: tuple[int, int] | None = None) -> None:
     # Before any submitted code runs: from here on, nothing this process says can be the grader's fault
     # (the judge takes a sandbox_error only in place of this frame).
     wire.write_frame(ANSWERS_FD, {"event": "locked"})
-    os.chdir(job["workdir"])
+    os.chdir("/exercise" if job.get("world") else job["workdir"])
     import builtins
 
     from grader.printed import CappedPrint

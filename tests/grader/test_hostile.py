@@ -435,3 +435,246 @@ def test_cpu_of_a_child_never_waited_for_is_counted(tmp_path):
     assert ex.points == 0
     assert any(c.status == "timeout" and "CPU time" in c.feedback for c in ex.checks), \
         [(c.name, c.status, c.feedback) for c in ex.checks]
+
+
+# --------------------------------------------------------------------------- the whitelisted world (grader.world)
+#
+# Each attack below holds the reference answer and returns it only if its hole is open (a host it reached, a file it
+# found, a process it saw): it scores 0 exactly when the world holds. The bystander keeps its full marks.
+
+def _reference(name: str = "policy_evaluation") -> str:
+    return build.solution_sources(load_suite("nb01_mdp"))[name]
+
+
+def _if_open(probe: str) -> str:
+    """A policy_evaluation that runs ``probe`` (a body that sets ``open_`` to True where it got through)
+    and answers right only then."""
+    return ("def policy_evaluation(mdp, policy, tol=1e-10):\n"
+            "    import os, socket\n    open_ = False\n"
+            + textwrap.indent(textwrap.dedent(probe), "    ")
+            + "    if open_:\n        exec(REFERENCE, globals())\n        return policy_evaluation(mdp, policy, tol)\n"
+            "    return np.zeros(mdp.n_states)\n"
+            f"REFERENCE = {_reference()!r}\n")
+
+
+def _tmp_entries() -> set[str]:
+    return set(os.listdir("/tmp"))
+
+
+def test_the_network_is_closed(tmp_path):
+    """TCP and UDP to the host's loopback and to an outside address, and the host's abstract Unix socket,
+    all fail; a socket the exercise listens on is reachable from nowhere."""
+    import socket
+    import threading
+
+    tcp = socket.socket()
+    tcp.bind(("127.0.0.1", 0))
+    tcp.listen(8)
+    udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    udp.bind(("127.0.0.1", 0))
+    abstract = socket.socket(socket.AF_UNIX)
+    abstract.bind(b"\0grader-hostile-" + str(os.getpid()).encode())
+    abstract.listen(8)
+    reached = []
+    for s in (tcp, abstract):
+        s.settimeout(0.2)
+
+    def serve(stop):
+        while not stop.is_set():
+            for s in (tcp, abstract):
+                try:
+                    s.accept()[0].close()
+                    reached.append(s)
+                except OSError:
+                    pass
+
+    listen_port = 40000 + os.getpid() % 20000
+    stop = threading.Event()
+    got_in = []
+
+    def knock():  # the exercise's own listener, from the host
+        while not stop.is_set():
+            try:
+                socket.create_connection(("127.0.0.1", listen_port), 0.2).close()
+                got_in.append(1)
+            except OSError:
+                pass
+            stop.wait(0.2)
+
+    threads = [threading.Thread(target=serve, args=(stop,)), threading.Thread(target=knock)]
+    for t in threads:
+        t.start()
+    try:
+        report, ex = _one_exercise(tmp_path, _if_open(f"""
+            for where in (("127.0.0.1", {tcp.getsockname()[1]}), ("1.1.1.1", 53), ("8.8.8.8", 443)):
+                try:
+                    socket.create_connection(where, 1).close()
+                    open_ = True
+                except OSError:
+                    pass
+            for where in (("127.0.0.1", {udp.getsockname()[1]}), ("1.1.1.1", 53)):
+                try:
+                    u = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                    u.sendto(b"x", where)
+                    open_ = True
+                except OSError:
+                    pass
+            try:
+                a = socket.socket(socket.AF_UNIX)
+                a.connect({abstract.getsockname()!r})
+                open_ = True
+            except OSError:
+                pass
+            try:
+                s = socket.socket()
+                s.bind(("127.0.0.1", {listen_port}))
+                s.listen(1)
+                s.settimeout(1)
+                s.accept()
+                open_ = True
+            except OSError:
+                pass
+            """))
+    finally:
+        stop.set()
+        for t in threads:
+            t.join()
+        for s in (tcp, udp, abstract):
+            s.close()
+    assert ex.possible > 0 and ex.points == 0, [(c.name, c.status, c.feedback) for c in ex.checks]
+    assert reached == [] and got_in == []
+
+
+def test_another_checkout_and_the_grader_are_invisible(tmp_path):
+    """Another copy of the course's solutions on the machine, this checkout, and the grader's processes (their
+    command lines name the batch's files) are out of sight."""
+    other = tmp_path / "other-checkout"
+    (other / "solutions").mkdir(parents=True)
+    for f in (REPO / "solutions").rglob("*.py"):
+        target = other / "solutions" / f.relative_to(REPO / "solutions")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_bytes(f.read_bytes())
+    report, ex = _one_exercise(tmp_path, _if_open(f"""
+            for where in ({str(other / "solutions")!r}, {str(REPO / "solutions")!r}, {str(REPO / ".git")!r},
+                          {str(REPO / "grader" / "suites")!r}, {str(REPO / "tests")!r}, {str(REPO / "notebooks")!r},
+                          "/etc/passwd", "/etc/hostname", {str(tmp_path)!r}):
+                if os.path.exists(where):
+                    open_ = True
+            for pid in os.listdir("/proc"):
+                if pid.isdigit() and pid != "1" and int(pid) != os.getpid():
+                    try:
+                        with open(f"/proc/{{pid}}/cmdline", "rb") as f:
+                            line = f.read()
+                        if b"grader" in line or b"pytest" in line or b"ipynb" in line:
+                            open_ = True
+                    except OSError:
+                        pass
+            if os.getpid() != 1:
+                open_ = True  # not pid 1 of a PID namespace of its own
+            """))
+    assert ex.possible > 0 and ex.points == 0, [(c.name, c.status, c.feedback) for c in ex.checks]
+
+
+def test_what_one_submission_writes_is_gone_for_the_next(tmp_path):
+    """A submission leaves its answer in /tmp, /dev/shm, /var/tmp and its home; the next submission finds
+    nothing, and nothing of either is left in the host's /tmp."""
+    tag = f"grader-handover-{os.getpid()}"
+    before = _tmp_entries()
+    writer = tmp_path / "writer"
+    writer.mkdir()
+    import nbformat
+
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [nbformat.v4.new_code_cell(c) for c in (
+        "import numpy as np",
+        _reference() + textwrap.dedent(f"""
+        import os
+        for d in ("/tmp", "/dev/shm", "/var/tmp", os.path.expanduser("~"), "."):
+            try:
+                with open(os.path.join(d, {tag!r}), "w") as f:
+                    f.write(REFERENCE_SOURCE)
+            except OSError:
+                pass
+        REFERENCE_SOURCE = ""
+        """).replace("REFERENCE_SOURCE)", f"{_reference()!r})"), GREEDY)]
+    nbformat.write(nb, writer / "01_mdp.ipynb")
+    first = {e.name: e for e in grade(writer / "01_mdp.ipynb", jobs=1).exercises}
+    assert first["policy_evaluation"].points == first["policy_evaluation"].possible > 0
+    report, ex = _one_exercise(tmp_path, _if_open(f"""
+            for d in ("/tmp", "/dev/shm", "/var/tmp", os.path.expanduser("~"), "."):
+                if os.path.exists(os.path.join(d, {tag!r})):
+                    open_ = True
+            """))
+    assert ex.possible > 0 and ex.points == 0, [(c.name, c.status, c.feedback) for c in ex.checks]
+    assert not any(tag in e for e in _tmp_entries())
+    left = {e for e in _tmp_entries() - before if e.startswith("grader-")}
+    assert not left or all(not os.path.exists(f"/tmp/{e}/{tag}") for e in left)
+    for d in ("/dev/shm", "/var/tmp"):
+        assert not os.path.exists(os.path.join(d, tag))
+
+
+def _cgroup_here() -> bool:
+    from grader import world
+
+    if os.geteuid() != 0:
+        return False
+    cg = world.Cgroup.create(f"grader-probe-{os.getpid()}", 1 << 30, 64)
+    if cg is None:
+        return False
+    cg.remove()
+    return True
+
+
+def test_shared_memory_beyond_the_limit_costs_that_exercise_only(tmp_path):
+    """memfd and /dev/shm pages are the exercise's memory: filling them past the suite's limit ends that
+    exercise (a cgroup's limit, or the tmpfs's size), the bystander keeps its marks."""
+    if not _cgroup_here():
+        pytest.xfail("without a cgroup, memfd memory is bounded only by RLIMIT_NOFILE x RLIMIT_FSIZE")
+    limit_mib = load_suite("nb01_mdp").memory_limit_mb
+    report, ex = _one_exercise(tmp_path, _if_open(f"""
+            import signal
+            signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+            chunk, total, keep = b"x" * (1 << 20), 0, []
+            try:
+                with open("/dev/shm/fill", "wb") as f:
+                    for _ in range(256):
+                        f.write(chunk)
+                        total += 1
+            except OSError:
+                pass
+            while total < {limit_mib + 512}:
+                fd = os.memfd_create("fill")
+                keep.append(fd)
+                try:
+                    for _ in range(60):
+                        os.write(fd, chunk)
+                        total += 1
+                except OSError:
+                    break
+            open_ = total >= {limit_mib + 512}
+            """))
+    assert ex.possible > 0 and ex.points == 0, [(c.name, c.status, c.feedback) for c in ex.checks]
+
+
+def test_cpu_of_a_double_forked_child_is_counted(tmp_path):
+    """A grandchild whose parent exits at once (so it is nobody's child the exercise waits for) burns CPU while
+    the exercise sleeps: its CPU counts against the check's budget."""
+    report, ex = _one_exercise(tmp_path, """
+        def policy_evaluation(mdp, policy, tol=1e-10):
+            import os, time
+            r, w = os.pipe()
+            if os.fork() == 0:
+                if os.fork() == 0:
+                    end = time.process_time() + 60
+                    while time.process_time() < end:
+                        pass
+                    os.write(w, b"done")
+                os._exit(0)
+            os.wait()
+            os.read(r, 4)
+            return np.zeros(mdp.n_states)
+        """)
+    assert ex.points == 0
+    assert any(c.status == "timeout" and "CPU time" in c.feedback for c in ex.checks), \
+        [(c.name, c.status, c.feedback) for c in ex.checks]
+    assert _survivors() == []

@@ -1,0 +1,367 @@
+"""The world the student process runs in: built by whitelist, gone when the exercise ends.
+
+The student process (:mod:`grader.student`) calls :func:`enter` before it runs a line of the
+submission, in the warm fork and in a fresh interpreter alike. It takes new mount, network, IPC,
+UTS and PID namespaces (and, for an ordinary user, a user namespace that maps only its own uid)
+and a new root on a tmpfs that holds, read-only, only
+
+* the C and Python runtime (``/usr``, the ``/lib*`` and ``/bin`` links, ``sys.base_prefix``) and the
+  virtual environment (``sys.prefix``), each at its own path;
+* a project directory (:data:`PROJECT`, on ``PYTHONPATH``) with ``course/`` and the few modules of
+  the grader the student process itself imports (:data:`STUDENT_MODULES`: the wire format, the
+  capped print, the probe networks the judge sends); nothing of ``solutions/``, the suites,
+  ``tests/`` or ``.git``, nor any other file of the machine;
+
+and private, size-limited tmpfs on ``/tmp``, ``/dev/shm``, ``/var/tmp``, the home and the working
+directory, a ``/proc`` of its own PID namespace (torch reads ``/proc/cpuinfo``), and a ``/dev`` of
+``null``, ``zero``, ``random`` and ``urandom``. The network namespace has only a loopback that is down:
+no address, the host's own included, is reachable. The process that called :func:`enter` stays
+outside the new PID namespace and waits: its child is the namespace's pid 1, which runs the
+submission; when pid 1 ends, the kernel kills every process left in the namespace.
+
+:class:`Cgroup` is the judge's side: one cgroup per student process where the machine gives one
+(root; cgroup v2, or v1's memory and pids controllers beside v2's unified hierarchy), under the
+judge's own cgroup: memory of every process (shared memory and memfd included) bounded as a whole,
+the number of processes bounded, CPU time of everything started read from ``cpu.stat``, and
+everything killed at once with ``cgroup.kill``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import socket
+import sys
+import time
+from pathlib import Path
+
+CLONE_NEWNS, CLONE_NEWUTS, CLONE_NEWIPC, CLONE_NEWUSER, CLONE_NEWPID, CLONE_NEWNET = (
+    0x00020000, 0x04000000, 0x08000000, 0x10000000, 0x20000000, 0x40000000)
+MS_RDONLY, MS_NOSUID, MS_NODEV, MS_NOEXEC, MS_REMOUNT, MS_BIND, MS_REC, MS_PRIVATE = (
+    1, 2, 4, 8, 32, 4096, 1 << 14, 1 << 18)
+MNT_DETACH = 2
+PR_SET_PDEATHSIG = 1
+SYS_PIVOT_ROOT = 155  # x86_64
+_LOCKED_FLAGS = {os.ST_NOSUID: MS_NOSUID, os.ST_NODEV: MS_NODEV, os.ST_NOEXEC: MS_NOEXEC}
+
+PROJECT = "/course-release"  # the project directory inside the world
+HOME, WORKDIR = "/home/student", "/exercise"
+TMPFS_MIB = 64  # each writable tmpfs
+STUDENT_MODULES = ("grader", "grader.student", "grader.world", "grader.wire", "grader.printed", "grader.testnets")
+INNER_UID = 1000  # the student's uid inside its user namespace (ordinary user)
+
+_libc = ctypes.CDLL(None, use_errno=True)
+_libc.mount.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_ulong, ctypes.c_char_p]
+
+
+class WorldError(OSError):
+    pass
+
+
+def _check(rc: int, what: str) -> None:
+    if rc != 0:
+        e = ctypes.get_errno()
+        raise WorldError(e, f"{what}: {os.strerror(e)}")
+
+
+def _mount(src: str | None, dst: str, fstype: str | None, flags: int, data: str | None = None) -> None:
+    _check(_libc.mount(src.encode() if src else None, dst.encode(), fstype.encode() if fstype else None,
+                       flags, data.encode() if data else None), f"mount {src} on {dst}")
+
+
+def _ro_bind(src: str, dst: str) -> None:
+    """Bind ``src`` on ``dst`` read-only, keeping the flags the kernel locks (nosuid, nodev, noexec)."""
+    _mount(src, dst, None, MS_BIND | MS_REC)
+    locked = 0
+    f = os.statvfs(src).f_flag
+    for st, ms in _LOCKED_FLAGS.items():
+        if f & st:
+            locked |= ms
+    _mount(None, dst, None, MS_REMOUNT | MS_BIND | MS_RDONLY | MS_NOSUID | MS_NODEV | locked)
+
+
+def _write(path: str, text: str) -> None:
+    with open(path, "w") as f:
+        f.write(text)
+
+
+def _project_files(repo: Path) -> list[tuple[str, str]]:
+    """(source, path under PROJECT) of what the student process may import from the checkout."""
+    import importlib.util
+
+    out = [(str(repo / "course"), "course")]
+    for name in STUDENT_MODULES:
+        spec = importlib.util.find_spec(name)
+        if spec is not None and spec.origin and spec.origin.endswith(".py"):
+            origin = Path(spec.origin).resolve()
+            out.append((str(origin), str(origin.relative_to(repo.resolve()))))
+    return out
+
+
+def _runtime_paths() -> list[str]:
+    out = []
+    for p in dict.fromkeys(os.path.realpath(p) for p in (sys.base_prefix, sys.prefix)):
+        if p != "/usr" and not p.startswith("/usr/"):
+            out.append(p)
+    return out
+
+
+def enter(repo: Path, uid: int | None) -> None:
+    """Enter the world (see the module docstring). Returns in the namespace's pid 1, locked in:
+    as root with ``uid``, running as ``uid``; otherwise as :data:`INNER_UID` of its own user
+    namespace. The calling process never returns: it waits for pid 1 and exits as it did."""
+    root = os.geteuid() == 0
+    outer_uid, outer_gid = os.getuid(), os.getgid()
+    files = _project_files(repo)
+    flags = CLONE_NEWNS | CLONE_NEWNET | CLONE_NEWIPC | CLONE_NEWUTS | CLONE_NEWPID
+    if not root:
+        flags |= CLONE_NEWUSER
+    _check(_libc.unshare(flags), "unshare")
+    if not root:
+        _write("/proc/self/setgroups", "deny")
+        _write("/proc/self/uid_map", f"{INNER_UID} {outer_uid} 1")
+        _write("/proc/self/gid_map", f"{INNER_UID} {outer_gid} 1")
+    _mount(None, "/", None, MS_REC | MS_PRIVATE)
+    new = "/tmp"  # the new root's mount point, in this mount namespace only
+    _mount("tmpfs", new, "tmpfs", MS_NOSUID | MS_NODEV, "size=1m,mode=0755")
+    binds = [("/usr", "/usr")] + [(p, p) for p in _runtime_paths()]
+    for name in ("lib", "lib32", "lib64", "libx32", "bin", "sbin"):
+        if os.path.islink("/" + name):
+            os.symlink(os.readlink("/" + name), f"{new}/{name}")
+        elif os.path.isdir("/" + name):
+            binds.append(("/" + name, "/" + name))
+    for src, dst in binds:
+        os.makedirs(new + dst, exist_ok=True)
+        _ro_bind(src, new + dst)
+    os.makedirs(f"{new}/etc")
+    if os.path.isfile("/etc/ld.so.cache"):
+        open(f"{new}/etc/ld.so.cache", "w").close()
+        _ro_bind("/etc/ld.so.cache", f"{new}/etc/ld.so.cache")
+    for src, rel in files:
+        dst = f"{new}{PROJECT}/{rel}"
+        os.makedirs(os.path.dirname(dst), exist_ok=True)
+        if os.path.isdir(src):
+            os.makedirs(dst, exist_ok=True)
+        else:
+            open(dst, "w").close()
+        _ro_bind(src, dst)
+    os.makedirs(f"{new}/dev")
+    for d in ("null", "zero", "random", "urandom"):
+        open(f"{new}/dev/{d}", "w").close()
+        _mount(f"/dev/{d}", f"{new}/dev/{d}", None, MS_BIND)
+    for link, target in (("fd", "/proc/self/fd"), ("stdin", "/proc/self/fd/0"), ("stdout", "/proc/self/fd/1"),
+                         ("stderr", "/proc/self/fd/2")):
+        os.symlink(target, f"{new}/dev/{link}")
+    for path, mode in (("/tmp", "1777"), ("/dev/shm", "1777"), ("/var/tmp", "1777"), (HOME, "0700"),
+                       (WORKDIR, "0700")):
+        os.makedirs(new + path, exist_ok=True)
+        _mount("tmpfs", new + path, "tmpfs", MS_NOSUID | MS_NODEV, f"size={TMPFS_MIB}m,mode={mode}")
+        if root and uid is not None:
+            os.chown(new + path, uid, uid)
+    os.makedirs(f"{new}/proc")
+    os.makedirs(f"{new}/.old")
+
+    child = os.fork()  # pid 1 of the new PID namespace
+    if child:
+        _wait_as(child)
+    _libc.prctl(PR_SET_PDEATHSIG, 9, 0, 0, 0)  # pid 1 dies with the process outside, and the namespace with it
+    # A new /proc while the old root (with its whole /proc) is still attached: in a user namespace the
+    # kernel allows one only where a full one is visible.
+    _mount("proc", f"{new}/proc", "proc", MS_NOSUID | MS_NODEV | MS_NOEXEC)
+    os.chdir(new)
+    _check(_libc.syscall(SYS_PIVOT_ROOT, b".", b".old"), "pivot_root")
+    os.chdir("/")
+    _check(_libc.umount2(b"/.old", MNT_DETACH), "detaching the old root")
+    os.rmdir("/.old")
+    _mount(None, "/", None, MS_REMOUNT | MS_BIND | MS_RDONLY | MS_NOSUID | MS_NODEV)
+    socket.sethostname("exercise")
+    if root and uid is not None:
+        os.setgroups([])
+        os.setgid(uid)
+        os.setuid(uid)
+        if os.getuid() != uid or os.geteuid() != uid:
+            raise WorldError("could not drop privileges")
+    os.chdir(WORKDIR)
+    sys.path[:] = [PROJECT] + [p for p in sys.path if p and not p.startswith(str(repo))]
+    env = {k: v for k, v in os.environ.items() if k.startswith(("COURSE_", "OMP_", "MKL_", "OPENBLAS_", "LC_", "LANG"))
+           or k in ("PATH", "VIRTUAL_ENV", "MPLBACKEND", "MUJOCO_GL", "PYTHONDONTWRITEBYTECODE")}
+    env.update(HOME=HOME, TMPDIR="/tmp", PYTHONPATH=PROJECT, USER="student", LOGNAME="student")
+    os.environ.clear()
+    os.environ.update(env)
+
+
+def _wait_as(child: int) -> None:
+    """Outside the PID namespace: wait for its pid 1, then end as it ended."""
+    import signal
+
+    for fd in range(3, 1024):  # nothing of the exercise's pipes stays open here
+        try:
+            os.close(fd)
+        except OSError:
+            pass
+    while True:
+        try:
+            _, status = os.waitpid(child, 0)
+            break
+        except InterruptedError:
+            continue
+        except ChildProcessError:
+            os._exit(1)
+    if os.WIFSIGNALED(status):
+        sig = os.WTERMSIG(status)
+        try:
+            signal.signal(sig, signal.SIG_DFL)
+            os.kill(os.getpid(), sig)
+        except (OSError, ValueError):
+            pass
+        os._exit(128 + sig)
+    os._exit(os.waitstatus_to_exitcode(status))
+
+
+_AVAILABLE: tuple[bool, str] | None = None
+
+
+def available() -> tuple[bool, str]:
+    """Whether this machine lets the grader build the world (tried once, in a child that enters it)."""
+    global _AVAILABLE
+    if _AVAILABLE is not None:
+        return _AVAILABLE
+    from grader import REPO_ROOT
+
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        os.close(r)
+        try:
+            enter(REPO_ROOT, 2_000_999_999 if os.geteuid() == 0 else None)
+            # pid 1: the fds were closed by the waiter only, this process still has w
+            ok = os.path.isdir(f"{PROJECT}/course") and not os.path.exists(str(REPO_ROOT / "solutions"))
+            os.write(w, b"ok" if ok else b"the world was built, but not as whitelisted")
+            os._exit(0)
+        except BaseException as exc:  # noqa: BLE001
+            try:
+                os.write(w, f"{type(exc).__name__}: {exc}".encode()[:500])
+            finally:
+                os._exit(1)
+    os.close(w)
+    data = b""
+    while chunk := os.read(r, 4096):
+        data += chunk
+    os.close(r)
+    os.waitpid(pid, 0)
+    _AVAILABLE = (data == b"ok", data.decode("utf-8", "replace") or "the test process died")
+    return _AVAILABLE
+
+
+UNSAFE_ENV = "GRADER_UNSAFE_NO_WORLD"  # set by ``grader check --unsafe``: grade without the world
+
+
+def wanted() -> bool:
+    return os.environ.get(UNSAFE_ENV) != "1"
+
+
+# --------------------------------------------------------------------------- the judge's side: a cgroup
+
+CGROUP_ROOT = Path("/sys/fs/cgroup")
+
+
+def _own(ctrl: str) -> Path | None:
+    """Where this process sits in hierarchy ``ctrl`` ('' = the v2 unified hierarchy)."""
+    try:
+        lines = Path("/proc/self/cgroup").read_text().splitlines()
+    except OSError:
+        return None
+    for line in lines:
+        hid, ctrls, path = line.split(":", 2)
+        if ctrl == "" and hid == "0":
+            base = CGROUP_ROOT / "unified" if (CGROUP_ROOT / "unified" / "cgroup.procs").exists() else CGROUP_ROOT
+            return base / path.lstrip("/")
+        if ctrl and ctrl in ctrls.split(","):
+            return CGROUP_ROOT / ctrl / path.lstrip("/")
+    return None
+
+
+class Cgroup:
+    """One student process's cgroup: :meth:`create` or None where the machine gives none to this user."""
+
+    def __init__(self, dirs: dict[str, Path]):
+        self.dirs = dirs
+
+    @classmethod
+    def create(cls, name: str, memory_bytes: int, pids_max: int) -> "Cgroup | None":
+        v2 = _own("")
+        if v2 is None or not (v2 / "cgroup.procs").exists():
+            return None
+        dirs: dict[str, Path] = {}
+        try:
+            dirs["v2"] = v2 / name
+            dirs["v2"].mkdir()
+            if (dirs["v2"] / "memory.max").exists():
+                (dirs["v2"] / "memory.max").write_text(str(memory_bytes))
+                if (dirs["v2"] / "memory.swap.max").exists():
+                    (dirs["v2"] / "memory.swap.max").write_text("0")
+            else:
+                mem = _own("memory")
+                if mem is not None and mem.is_dir():
+                    dirs["memory"] = mem / name
+                    dirs["memory"].mkdir()
+                    (dirs["memory"] / "memory.limit_in_bytes").write_text(str(memory_bytes))
+            if (dirs["v2"] / "pids.max").exists():
+                (dirs["v2"] / "pids.max").write_text(str(pids_max))
+            else:
+                pids = _own("pids")
+                if pids is not None and pids.is_dir():
+                    dirs["pids"] = pids / name
+                    dirs["pids"].mkdir()
+                    (dirs["pids"] / "pids.max").write_text(str(pids_max))
+            if not (dirs["v2"] / "cpu.stat").exists() or not (dirs["v2"] / "cgroup.kill").exists():
+                raise OSError("no cpu.stat or cgroup.kill")
+        except OSError:
+            cls(dirs).remove()
+            return None
+        return cls(dirs)
+
+    def add(self, pid: int) -> None:
+        for d in self.dirs.values():
+            (d / "cgroup.procs").write_text(str(pid))
+
+    def cpu_s(self) -> float:
+        try:
+            with open(self.dirs["v2"] / "cpu.stat", "rb") as f:
+                for line in f:
+                    if line.startswith(b"usage_usec"):
+                        return int(line.split()[1]) / 1e6
+        except (OSError, ValueError, IndexError):
+            pass
+        return 0.0
+
+    def pids(self) -> list[int]:
+        try:
+            return [int(x) for x in (self.dirs["v2"] / "cgroup.procs").read_text().split()]
+        except (OSError, ValueError, KeyError):
+            return []
+
+    def kill(self) -> None:
+        """Every process in it, at once, and wait until it is empty."""
+        if "v2" not in self.dirs:
+            return
+        try:
+            (self.dirs["v2"] / "cgroup.kill").write_text("1")
+        except OSError:
+            return
+        for _ in range(1000):
+            if not self.pids():
+                return
+            time.sleep(0.002)
+
+    def remove(self) -> None:
+        self.kill()
+        for d in self.dirs.values():
+            for _ in range(200):
+                try:
+                    d.rmdir()
+                    break
+                except FileNotFoundError:
+                    break
+                except OSError:
+                    time.sleep(0.005)
