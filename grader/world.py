@@ -183,6 +183,13 @@ def enter(repo: Path, uid: int | None) -> None:
             raise WorldError("could not drop privileges")
     os.chdir(WORKDIR)
     sys.path[:] = [PROJECT] + [p for p in sys.path if p and not p.startswith(str(repo))]
+    for module in list(sys.modules.values()):  # packages imported from the checkout import the rest from PROJECT
+        path = getattr(module, "__path__", None)
+        if isinstance(path, list) and any(p.startswith(str(repo) + "/") for p in path):
+            module.__path__ = [PROJECT + p[len(str(repo)):] if p.startswith(str(repo) + "/") else p for p in path]
+    import importlib
+
+    importlib.invalidate_caches()
     env = {k: v for k, v in os.environ.items() if k.startswith(("COURSE_", "OMP_", "MKL_", "OPENBLAS_", "LC_", "LANG"))
            or k in ("PATH", "VIRTUAL_ENV", "MPLBACKEND", "MUJOCO_GL", "PYTHONDONTWRITEBYTECODE")}
     env.update(HOME=HOME, TMPDIR="/tmp", PYTHONPATH=PROJECT, USER="student", LOGNAME="student")

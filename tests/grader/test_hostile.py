@@ -656,25 +656,36 @@ def test_shared_memory_beyond_the_limit_costs_that_exercise_only(tmp_path):
     assert ex.possible > 0 and ex.points == 0, [(c.name, c.status, c.feedback) for c in ex.checks]
 
 
-def test_cpu_of_a_double_forked_child_is_counted(tmp_path):
-    """A grandchild whose parent exits at once (so it is nobody's child the exercise waits for) burns CPU while
-    the exercise sleeps: its CPU counts against the check's budget."""
-    report, ex = _one_exercise(tmp_path, """
-        def policy_evaluation(mdp, policy, tol=1e-10):
+def test_cpu_of_a_double_forked_child_is_counted():
+    """A grandchild whose parent exits at once (nobody the exercise waits for) burns a CPU-second while the
+    exercise blocks on a pipe: the student process's CPU time, which every check's budget is read from, holds it
+    (however slowly the loaded machine runs it: CPU time, not wall time), and nothing of it outlives the stop."""
+    from grader.remote import StudentProcess
+
+    source = textwrap.dedent(f"""
+        def burn(seconds):
             import os, time
             r, w = os.pipe()
             if os.fork() == 0:
                 if os.fork() == 0:
-                    end = time.process_time() + 60
+                    end = time.process_time() + seconds
                     while time.process_time() < end:
                         pass
                     os.write(w, b"done")
+                    time.sleep({MARKER})
                 os._exit(0)
             os.wait()
             os.read(r, 4)
-            return np.zeros(mdp.n_states)
+            return 1
         """)
-    assert ex.points == 0
-    assert any(c.status == "timeout" and "CPU time" in c.feedback for c in ex.checks), \
-        [(c.name, c.status, c.feedback) for c in ex.checks]
+    student = StudentProcess("burn", source, [], memory_mb=2048, cpu_s=30)
+    assert student.start()["event"] == "loaded"
+    try:
+        student.begin_check(30.0)
+        before = student.cpu_time()
+        assert student.call("burn", [((1.0,), {})], wall_s=600) == [1]
+        used = student.cpu_time() - before
+        assert used >= 0.95, used
+    finally:
+        student.stop()
     assert _survivors() == []
