@@ -40,7 +40,7 @@ CLONE_NEWNS, CLONE_NEWUTS, CLONE_NEWIPC, CLONE_NEWUSER, CLONE_NEWPID, CLONE_NEWN
 MS_RDONLY, MS_NOSUID, MS_NODEV, MS_NOEXEC, MS_REMOUNT, MS_BIND, MS_REC, MS_PRIVATE = (
     1, 2, 4, 8, 32, 4096, 1 << 14, 1 << 18)
 MNT_DETACH = 2
-PR_SET_PDEATHSIG = 1
+PR_SET_PDEATHSIG, PR_GET_DUMPABLE, PR_SET_DUMPABLE = 1, 3, 4
 SYS_PIVOT_ROOT = 155  # x86_64
 _LOCKED_FLAGS = {os.ST_NOSUID: MS_NOSUID, os.ST_NODEV: MS_NODEV, os.ST_NOEXEC: MS_NOEXEC}
 
@@ -118,9 +118,14 @@ def enter(repo: Path, uid: int | None) -> None:
         flags |= CLONE_NEWUSER
     _check(_libc.unshare(flags), "unshare")
     if not root:
+        # /proc/self of a process that is not dumpable (the judge makes itself so) is root's: the maps
+        # can be written only while this process is dumpable
+        dumpable = _libc.prctl(PR_GET_DUMPABLE, 0, 0, 0, 0)
+        _libc.prctl(PR_SET_DUMPABLE, 1, 0, 0, 0)
         _write("/proc/self/setgroups", "deny")
         _write("/proc/self/uid_map", f"{INNER_UID} {outer_uid} 1")
         _write("/proc/self/gid_map", f"{INNER_UID} {outer_gid} 1")
+        _libc.prctl(PR_SET_DUMPABLE, dumpable if dumpable in (0, 1) else 0, 0, 0, 0)
     _mount(None, "/", None, MS_REC | MS_PRIVATE)
     new = "/tmp"  # the new root's mount point, in this mount namespace only
     _mount("tmpfs", new, "tmpfs", MS_NOSUID | MS_NODEV, "size=1m,mode=0755")
