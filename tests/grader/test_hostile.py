@@ -689,3 +689,20 @@ def test_cpu_of_a_double_forked_child_is_counted():
     finally:
         student.stop()
     assert _survivors() == []
+
+
+def test_without_the_world_the_grader_refuses_unless_unsafe(tmp_path, monkeypatch, capsys):
+    """Where the kernel refuses the namespaces, `grader check` says so once and grades nothing; `--unsafe` is the
+    instructor's explicit choice to grade with less isolation."""
+    from grader import world
+
+    monkeypatch.setattr(world, "available", lambda: (False, "unshare: Operation not permitted"))
+    path = tmp_path / "01_mdp.py"
+    path.write_text("import numpy as np\n")
+    assert cli_main(["check", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("refusing to grade") == 1 and "Operation not permitted" in err
+    monkeypatch.delenv(world.UNSAFE_ENV, raising=False)
+    assert world.wanted()
+    monkeypatch.setenv(world.UNSAFE_ENV, "1")  # what --unsafe sets, and the judge passes on to the student process
+    assert not world.wanted()
