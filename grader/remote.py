@@ -110,7 +110,7 @@ class StudentProcess:
         self.req, self.ans, self.out = req_w, ans_r, out_r
         self._pidns = None
         if os.geteuid() == 0:  # before it reads its job, so everything it starts is in the cgroup
-            self.cgroup = world.Cgroup.create(f"grader-student-{self.proc.pid}", self.job["memory_mb"] << 20,
+            self.cgroup = world.Cgroup.create(world.cgroup_name(os.getpid(), self.proc.pid), self.job["memory_mb"] << 20,
                                               CGROUP_PIDS)
             if self.cgroup is not None:
                 try:

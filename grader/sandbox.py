@@ -24,6 +24,7 @@ from grader import REPO_ROOT
 from grader import protocol
 from grader.judgeserver import ServedJudge, served_judge
 from grader.reaper import kill_uid, uid_for_judge
+from grader.world import remove_leftovers
 
 
 
@@ -61,6 +62,7 @@ def run_judge(suite_path: Path, exercise: str, source: str, imports: list[str], 
         finally:
             _kill_group(proc)
             if os.geteuid() == 0:  # anything the student process left, even if the judge died first
+                remove_leftovers(proc.pid)
                 kill_uid(uid_for_judge(proc.pid))
         if not stopped and proc.returncode != 0:
             stopped = _describe_exit(proc.returncode)

@@ -377,3 +377,22 @@ class Cgroup:
                     break
                 except OSError:
                     time.sleep(0.005)
+
+
+def cgroup_name(judge_pid: int, student_pid: int) -> str:
+    return f"grader-judge-{judge_pid}-student-{student_pid}"
+
+
+def remove_leftovers(judge_pid: int) -> None:
+    """The cgroups a judge that died left behind: everything in them killed, then removed."""
+    prefix = cgroup_name(judge_pid, 0)[:-1]
+    for ctrl in ("", "memory", "pids"):
+        base = _own(ctrl)
+        if base is None or not base.is_dir():
+            continue
+        try:
+            names = [d for d in os.listdir(base) if d.startswith(prefix)]
+        except OSError:
+            continue
+        for name in names:
+            Cgroup({"v2": base / name} if ctrl == "" else {ctrl: base / name}).remove()
