@@ -679,8 +679,8 @@ def test_cpu_of_a_double_forked_child_is_counted():
             return 1
         """)
     student = StudentProcess("burn", source, [], memory_mb=2048, cpu_s=30)
-    assert student.start()["event"] == "loaded"
     try:
+        assert student.start()["event"] == "loaded"
         student.begin_check(30.0)
         before = student.cpu_time()
         assert student.call("burn", [((1.0,), {})], wall_s=600) == [1]
