@@ -47,7 +47,8 @@ _LOCKED_FLAGS = {os.ST_NOSUID: MS_NOSUID, os.ST_NODEV: MS_NODEV, os.ST_NOEXEC: M
 PROJECT = "/course-release"  # the project directory inside the world
 HOME, WORKDIR = "/home/student", "/exercise"
 TMPFS_MIB = 64  # each writable tmpfs
-STUDENT_MODULES = ("grader", "grader.student", "grader.world", "grader.wire", "grader.printed", "grader.testnets")
+STUDENT_MODULES = ("grader", "grader.student", "grader.world", "grader.wire", "grader.printed", "grader.testnets",
+                   "grader.checks")  # the probe networks (grader.testnets) the judge sends need grader.checks
 INNER_UID = 1000  # the student's uid inside its user namespace (ordinary user)
 
 _libc = ctypes.CDLL(None, use_errno=True)

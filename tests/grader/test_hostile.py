@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import csv
 import os
+import sys
 import textwrap
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -706,3 +707,36 @@ def test_without_the_world_the_grader_refuses_unless_unsafe(tmp_path, monkeypatc
     assert world.wanted()
     monkeypatch.setenv(world.UNSAFE_ENV, "1")  # what --unsafe sets, and the judge passes on to the student process
     assert not world.wanted()
+
+
+def test_the_world_holds_only_its_whitelist_warm_and_cold():
+    """The student process sees the same world whether the judge forked it or a restart started a fresh
+    interpreter: the runtime, the course, the grader modules it imports, private tmpfs, and nothing else."""
+    from grader import world
+    from grader.remote import StudentProcess
+
+    source = textwrap.dedent("""
+        import os
+        import grader.testnets
+        SEEN = {"grader": sorted(os.listdir("/course-release/grader")), "root": sorted(os.listdir("/")),
+                "procs": sorted(p for p in os.listdir("/proc") if p.isdigit()), "pid": os.getpid()}
+        def f(x):
+            return SEEN
+        """)
+    seen = []
+    for fork in (True, False):
+        student = StudentProcess("f", source, [], memory_mb=3072, cpu_s=30)
+        try:
+            student.spawn(fork=fork)
+            assert student.wait_started()["event"] == "loaded"
+            seen.append(student.call("f", [((1,), {})], wall_s=600)[0])
+        finally:
+            student.stop()
+    assert seen[0] == seen[1]
+    modules = {m.rsplit(".", 1)[-1] + ".py" for m in world.STUDENT_MODULES if m != "grader"} | {"__init__.py"}
+    assert set(seen[0]["grader"]) == modules
+    assert "suites" not in seen[0]["grader"] and seen[0]["pid"] == 1 and seen[0]["procs"] == ["1"]
+    top = set(seen[0]["root"]) - {"bin", "lib", "lib32", "lib64", "libx32", "sbin", "usr", "etc", "dev", "proc",
+                                  "tmp", "var", "home", "exercise", "course-release"}
+    runtime = {os.path.realpath(p).split("/")[1] for p in (sys.base_prefix, sys.prefix)}
+    assert top <= runtime, top
