@@ -188,11 +188,16 @@ def enter(repo: Path, uid: int | None) -> None:
         if os.getuid() != uid or os.geteuid() != uid:
             raise WorldError("could not drop privileges")
     os.chdir(WORKDIR)
-    sys.path[:] = [PROJECT] + [p for p in sys.path if p and not p.startswith(str(repo))]
+    runtime = tuple(_runtime_paths())
+    sys.path[:] = [PROJECT] + [p for p in sys.path  # the checkout's own entries go (its venv stays)
+                               if p and (not (p == str(repo) or p.startswith(str(repo) + "/"))
+                                         or os.path.realpath(p).startswith(runtime))]
     for module in list(sys.modules.values()):  # packages imported from the checkout import the rest from PROJECT
         path = getattr(module, "__path__", None)
-        if isinstance(path, list) and any(p.startswith(str(repo) + "/") for p in path):
-            module.__path__ = [PROJECT + p[len(str(repo)):] if p.startswith(str(repo) + "/") else p for p in path]
+        if isinstance(path, list) and any(p.startswith(str(repo) + "/") and not os.path.realpath(p).startswith(runtime)
+                                          for p in path):
+            module.__path__ = [PROJECT + p[len(str(repo)):] if p.startswith(str(repo) + "/")
+                               and not os.path.realpath(p).startswith(runtime) else p for p in path]
     import importlib
 
     importlib.invalidate_caches()
