@@ -72,11 +72,14 @@ class StudentProcess:
         """Start the student process: a fresh interpreter, or (``fork``, only while this process
         holds nothing secret: before the judge imports the suite or the solutions) a fork of this
         one, which saves the interpreter's start-up and the imports already made (torch)."""
-        workdir = tempfile.mkdtemp(prefix="grader-student-", dir="/tmp" if os.path.isdir("/tmp") else None)
         uid = self.job["uid"]
-        if uid is not None:
-            os.chown(workdir, uid, uid)
-        os.chmod(workdir, 0o700)
+        if self.job["world"]:  # its working directory is a tmpfs of its own world (grader.world): nothing here
+            workdir = "/"
+        else:
+            workdir = tempfile.mkdtemp(prefix="grader-student-", dir="/tmp" if os.path.isdir("/tmp") else None)
+            if uid is not None:
+                os.chown(workdir, uid, uid)
+            os.chmod(workdir, 0o700)
         self.workdir = workdir
         self.cache = wire.ModuleCache()  # a new process holds no module yet
         req_r, req_w = os.pipe()
@@ -176,7 +179,8 @@ class StudentProcess:
             self.cgroup = None
         self.proc = None
         self._rest_at, self._rest_cpu = float("-inf"), 0.0
-        shutil.rmtree(self.workdir, ignore_errors=True)
+        if self.workdir != "/":
+            shutil.rmtree(self.workdir, ignore_errors=True)
 
     # ----------------------------------------------------------------- CPU budget
     def cpu_time(self) -> float:
