@@ -661,7 +661,9 @@ def test_cpu_of_a_double_forked_child_is_counted():
     """A grandchild whose parent exits at once (nobody the exercise waits for) burns a CPU-second while the
     exercise blocks on a pipe: the student process's CPU time, which every check's budget is read from, holds it
     (however slowly the loaded machine runs it: CPU time, not wall time), and nothing of it outlives the stop."""
-    from grader.remote import StudentProcess
+    import time
+
+    from grader.remote import REST_SCAN_S, StudentProcess
 
     source = textwrap.dedent(f"""
         def burn(seconds):
@@ -685,6 +687,7 @@ def test_cpu_of_a_double_forked_child_is_counted():
         student.begin_check(30.0)
         before = student.cpu_time()
         assert student.call("burn", [((1.0,), {})], wall_s=600) == [1]
+        time.sleep(REST_SCAN_S + 0.1)  # without a cgroup, /proc is scanned at most every REST_SCAN_S
         used = student.cpu_time() - before
         assert used >= 0.95, used
     finally:
