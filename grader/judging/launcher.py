@@ -25,6 +25,7 @@ from grader.judging.judgeserver import ServedJudge, served_judge
 from grader.judging.reaper import kill_uid, uid_for_judge
 from grader.judging.spawn import child_env
 from grader.judging.protocol import Event
+from grader.judging.world import remove_leftovers
 
 
 
@@ -62,6 +63,7 @@ def run_judge(suite_path: Path, exercise: str, source: str, imports: list[str], 
         finally:
             _kill_group(proc)
             if os.geteuid() == 0:  # anything the student process left, even if the judge died first
+                remove_leftovers(proc.pid)
                 kill_uid(uid_for_judge(proc.pid))
         if not stopped and proc.returncode != 0:
             stopped = _describe_exit(proc.returncode)

@@ -38,7 +38,8 @@ PIPE_BYTES = 1 << 20
 # What a judge or a student process keeps of the grading process's environment; the last two are
 # machine-specific BLAS fixes.
 KEEP_ENV = ("PATH", "LANG", "LC_ALL", "VIRTUAL_ENV", "COURSE_FAST", "MUJOCO_GL",
-            "OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE")
+            "OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE",  # these two: machine-specific BLAS fixes
+            "GRADER_UNSAFE_NO_WORLD")  # grader check --unsafe (grader.judging.world)
 
 
 def prctl(option: int, value: int) -> int:

@@ -147,7 +147,7 @@ def main(fds: tuple[int, int] | None = None) -> None:
     # Before any submitted code runs: from here on, nothing this process says can be the grader's fault
     # (the judge takes a sandbox_error only in place of this frame).
     wire.write_frame(ANSWERS_FD, {"event": "locked"})
-    os.chdir(job["workdir"])
+    os.chdir("/exercise" if job.get("world") else job["workdir"])
     import builtins
 
     from grader.judging.printed import CappedPrint

@@ -24,7 +24,8 @@ import time
 import numpy as np
 
 from grader import REPO_ROOT
-from grader.judging import effects, spawn, wire
+from grader.authoring.release import number, release
+from grader.judging import effects, spawn, wire, world
 from grader.judging.printed import Printed, drain
 from grader.judging.wire import torch_if_loaded
 from grader.judging.protocol import DETAIL_CHARS, STARTUP_CPU_S, STARTUP_S, CheckTimeout, StudentError
@@ -33,6 +34,7 @@ from grader.judging.protocol import Event
 
 HIDDEN = ("solutions", "grader/suites", "tests", "build", ".git")  # not readable by submitted code
 MAX_RESTARTS = 3
+CGROUP_PIDS = 256  # processes and threads of one student process, all together
 REST_SCAN_S = 0.5
 
 
@@ -42,13 +44,19 @@ def student_uid() -> int | None:
 
 class StudentProcess:
     def __init__(self, exercise: str, source: str, imports: list[str], *, memory_mb: int, cpu_s: float,
-                 hide: tuple[str, ...] = ()):
+                 hide: tuple[str, ...] = (), notebook: str | None = None):
         self.exercise = exercise
         self.filename = f"<your {exercise}>"
         self.job = {"exercise": exercise, "source": source, "imports": imports, "filename": self.filename,
                     "memory_mb": memory_mb, "cpu_s": int(cpu_s + STARTUP_CPU_S), "judge_pid": os.getpid(),
                     "uid": student_uid(), "hide": [str(REPO_ROOT / h) for h in HIDDEN] + list(hide),
-                    "reach": [str(REPO_ROOT)]}
+                    "reach": [str(REPO_ROOT)], "world": world.wanted(),
+                    # the course modules of the release through this notebook (grader.authoring.release): an
+                    # answer in course/ to an exercise of a notebook still open is not there to call
+                    "course_files": None if notebook is None else
+                    [str(f) for f in release(number(notebook)).course_files()]}
+        self.cgroup: world.Cgroup | None = None  # where the machine gives one: CPU, memory, kill (grader.judging.world)
+        self._pidns: str | None = None
         self.proc: subprocess.Popen | spawn.Forked | None = None
         self.restarts = 0
         self.budget_s = float("inf")  # CPU seconds the current check may still use
@@ -68,11 +76,14 @@ class StudentProcess:
         """Start the student process: a fresh interpreter, or (``fork``, only while this process
         holds nothing secret: before the judge imports the suite or the solutions) a fork of this
         one, which saves the interpreter's start-up and the imports already made (torch)."""
-        workdir = tempfile.mkdtemp(prefix="grader-student-", dir="/tmp" if os.path.isdir("/tmp") else None)
         uid = self.job["uid"]
-        if uid is not None:
-            os.chown(workdir, uid, uid)
-        os.chmod(workdir, 0o700)
+        if self.job["world"]:  # its working directory is a tmpfs of its own world (grader.judging.world): nothing here
+            workdir = "/"
+        else:
+            workdir = tempfile.mkdtemp(prefix="grader-student-", dir="/tmp" if os.path.isdir("/tmp") else None)
+            if uid is not None:
+                os.chown(workdir, uid, uid)
+            os.chmod(workdir, 0o700)
         self.workdir = workdir
         self.cache = wire.ModuleCache()  # a new process holds no module yet
         req_r, req_w = spawn.pipe()  # room for a whole call, so that neither side waits to write
@@ -95,6 +106,16 @@ class StudentProcess:
             os.close(req_r)
             os.close(ans_w)
         self.req, self.ans, self.out = req_w, ans_r, out_r
+        self._pidns = None
+        if os.geteuid() == 0:  # before it reads its job, so everything it starts is in the cgroup
+            self.cgroup = world.Cgroup.create(world.cgroup_name(os.getpid(), self.proc.pid), self.job["memory_mb"] << 20,
+                                              CGROUP_PIDS)
+            if self.cgroup is not None:
+                try:
+                    self.cgroup.add(self.proc.pid)
+                except OSError:
+                    self.cgroup.remove()
+                    self.cgroup = None
         wire.write_frame(self.req, {**self.job, "workdir": workdir})
 
     def wait_started(self) -> dict:
@@ -145,10 +166,16 @@ class StudentProcess:
                 except OSError:
                     pass
         self.req = self.ans = self.out = None
+        if self.cgroup is not None:
+            self.cgroup.kill()
         kill_tree(self.proc, self.job["uid"])
+        if self.cgroup is not None:
+            self.cgroup.remove()
+            self.cgroup = None
         self.proc = None
         self._rest_at, self._rest_cpu = float("-inf"), 0.0
-        shutil.rmtree(self.workdir, ignore_errors=True)
+        if self.workdir != "/":
+            shutil.rmtree(self.workdir, ignore_errors=True)
 
     # ----------------------------------------------------------------- CPU budget
     def cpu_time(self) -> float:
@@ -157,9 +184,17 @@ class StudentProcess:
         is counted too)."""
         if self.proc is None:
             return 0.0
+        if self.cgroup is not None:  # every process it started, waited for or not, gone or not
+            return self.cgroup.cpu_s()
         now = time.monotonic()
         if now - self._rest_at > REST_SCAN_S:  # a scan of /proc: at most twice a second
-            self._rest_at, self._rest_cpu = now, cpu_of_the_rest(self.proc.pid, self.job["uid"])
+            if self.job["world"] and self._pidns is None:
+                try:  # the PID namespace its pid 1 lives in (grader.judging.world)
+                    ns = os.readlink(f"/proc/{self.proc.pid}/ns/pid_for_children")
+                    self._pidns = ns if ns != os.readlink("/proc/self/ns/pid") else None
+                except OSError:
+                    pass
+            self._rest_at, self._rest_cpu = now, cpu_of_the_rest(self.proc.pid, self.job["uid"], self._pidns)
         return cpu_seconds(self.proc.pid) + self._rest_cpu
 
     def begin_check(self, cpu_budget_s: float, title: str = "", public: bool = False) -> None:
