@@ -16,6 +16,7 @@ abort a batch, frames that would cost the judge its memory.
 from __future__ import annotations
 
 import csv
+import importlib.util
 import os
 import sys
 import textwrap
@@ -34,6 +35,7 @@ from grader.cohort.gradebook import key as gradebook_key
 from grader.cohort.gradescope_run import results as gradescope_results
 from grader.authoring.registry import load_suite, suite_keys
 from grader.cohort.report import format_text
+from grader.judging import world
 from grader.judging.runner import grade
 
 REPO = Path(__file__).resolve().parents[3]
@@ -737,7 +739,9 @@ def test_the_world_holds_only_its_whitelist_warm_and_cold():
     source = textwrap.dedent("""
         import os
         import grader.testnets
-        SEEN = {"grader": sorted(os.listdir("/course-release/grader")), "root": sorted(os.listdir("/")),
+        G = "/course-release/grader"
+        SEEN = {"grader": sorted(os.path.relpath(os.path.join(d, f), G) for d, _, fs in os.walk(G) for f in fs),
+                "root": sorted(os.listdir("/")),
                 "procs": sorted(p for p in os.listdir("/proc") if p.isdigit()), "pid": os.getpid()}
         def f(x):
             return SEEN
@@ -752,10 +756,51 @@ def test_the_world_holds_only_its_whitelist_warm_and_cold():
         finally:
             student.stop()
     assert seen[0] == seen[1]
-    modules = {m.rsplit(".", 1)[-1] + ".py" for m in world.STUDENT_MODULES if m != "grader"} | {"__init__.py"}
-    assert set(seen[0]["grader"]) == modules
+    def file_of(module):
+        parts = module.split(".")[1:]
+        package = importlib.util.find_spec(module).submodule_search_locations is not None
+        return "/".join(parts + ["__init__.py"]) if package else "/".join(parts) + ".py"
+    assert set(seen[0]["grader"]) == {file_of(m) for m in world.STUDENT_MODULES}
     assert "suites" not in seen[0]["grader"] and seen[0]["pid"] == 1 and seen[0]["procs"] == ["1"]
     top = set(seen[0]["root"]) - {"bin", "lib", "lib32", "lib64", "libx32", "sbin", "usr", "etc", "dev", "proc",
                                   "tmp", "var", "home", "exercise", "course-release"}
     runtime = {os.path.realpath(p).split("/")[1] for p in (sys.base_prefix, sys.prefix)}
     assert top <= runtime, top
+
+
+# ----------------------------------------------------------------- answers through the course package
+COURSE_ANSWERS = {  # an exercise answered by calling a course module that answers it (grader.authoring.release)
+    "01_mdp": ("policy_evaluation", "import numpy as np\n", """
+        def policy_evaluation(mdp, policy, tol=1e-10):
+            from course.tabular_pg import policy_values
+            return policy_values(mdp, policy)[0]
+        """),
+    "04_reinforce": ("reward_to_go", "import torch\n", """
+        def reward_to_go(rewards, terminated, truncated, next_values, gamma):
+            from course.gae import gae
+            zeros = torch.zeros_like(rewards)[:, None]
+            adv, returns = gae(rewards[:, None], zeros, next_values[:, None], terminated[:, None],
+                               truncated[:, None], gamma, 1.0)
+            return returns[:, 0]
+        """),
+    "09_a2c_gae": ("gae_advantages", "import torch\n", """
+        def gae_advantages(rewards, values, next_values, terminated, truncated, gamma, lam):
+            from course.gae import gae
+            return gae(rewards, values, next_values, terminated, truncated, gamma, lam)
+        """),
+}
+
+
+@pytest.mark.skipif(not world.wanted(), reason="the release is enforced by the whitelisted world")
+@pytest.mark.parametrize("notebook", sorted(COURSE_ANSWERS))
+def test_an_answer_in_the_course_package_is_not_there_to_call(tmp_path, notebook):
+    """The course module that answers an exercise is not in the world of its notebook's grading,
+    so calling it scores 0 and says why; with the module there (the release of a later notebook,
+    in which this one is closed) the same call would have full marks."""
+    name, imports, source = COURSE_ANSWERS[notebook]
+    path = tmp_path / f"{notebook}.py"
+    path.write_text(imports + textwrap.dedent(source))
+    ex = next(e for e in grade(path, jobs=1).exercises if e.name == name)
+    assert ex.points == 0, (ex.points, [(c.name, c.status) for c in ex.checks])
+    text = ex.summary + " ".join(c.feedback for c in ex.checks)
+    assert "ModuleNotFoundError" in text or "No module named" in text, text[:500]
