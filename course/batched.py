@@ -1,0 +1,545 @@
+"""Seeds batched: S independent on-policy agents (A2C, PPO, REINFORCE) trained as one.
+
+At a 64 x 64 network a CPU update is mostly per-operation overhead, so S seeds stacked into one
+network with a leading seed dimension cost far less than S updates. Here every parameter of the
+course's actor-critic (:mod:`course.networks`) gets that dimension: a layer's weight is ``(S, out,
+in)`` and its forward pass one ``torch.baddbmm`` for all seeds. Each seed keeps everything of its
+own, exactly as the unbatched trainer builds it:
+
+* its network, initialised by the unbatched agent's rule (``torch.manual_seed(seed)``, then the
+  network), and its action-sampling generator (``seed``; PPO's minibatch order ``seed + 1``);
+* its ``N`` environments (:func:`course.rollout.make_vector_env` with its seed: environment ``i``
+  starts from ``seed + i``) and its separately seeded evaluation environment;
+* its gradient: the loss that is backpropagated is the **sum** of the per-seed losses, never their
+  mean, so that each seed's parameters receive the gradient of its own loss and nothing else;
+* its gradient-norm clip: the global norm is taken per seed, over that seed's slices only;
+* its Adam moments: one ``torch.optim.Adam`` over the stacked parameters is elementwise, so seed
+  ``k``'s moments and step see only seed ``k``'s gradients.
+
+So a batched run's seed ``k`` does not depend on the other seeds at all (tests/course/test_batched.py
+perturbs one seed and checks the others bit for bit), and with ``S = 1`` it is the unbatched run.
+With ``S > 1`` a seed's numbers differ from its unbatched run in the last bits (a batched matrix
+product and a reduction along a dimension round differently from their unbatched forms), and
+training amplifies that: results are statistically, not bitwise, those of the unbatched trainer.
+
+The student's functions are called once per update on the stacked tensors, through
+``torch.func.vmap`` (each call sees one seed's shapes). A function that vmap cannot trace (it calls
+``.item()`` or ``.tolist()``, uses NumPy, fills a fresh tensor in place) is called once per seed
+instead, with the same results; one line says so, the first time (:class:`Seedwise`).
+
+===========================  ===============================================================
+:func:`train_a2c_seeds`      notebook 09's A2C, ``(advantages, loss[, normalize])``
+:func:`train_ppo_seeds`      notebook 10's PPO, ``(ratio, surrogate[, diagnostics])``
+:func:`train_reinforce_seeds` notebook 04's REINFORCE, ``(reward_to_go, loss[, advantages])``
+===========================  ===============================================================
+
+Each takes the unbatched trainer's arguments with ``seeds`` for ``seed`` and returns one
+:class:`course.loop.RunResult` per seed, in order; ``result.agent`` is a :class:`SeedAgent` (that
+seed's trained network and its ``policy``). What differs: the seeds share one clock
+(``train_seconds`` is the batch's), a seed that reaches ``stop_at`` has its result frozen there while
+the batch goes on, and PPO's ``target_kl`` (per-seed early stopping of the epochs) is not batched.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+import weakref
+from collections.abc import Callable, Sequence
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from course.envs import make_env, spaces
+from course.gae import gae
+from course.loop import EpisodeLog, EvalSchedule, RunResult, eval_seed, evaluate
+from course.networks import CategoricalActorCritic, GaussianActorCritic, as_tensor
+from course.onpolicy import A2CConfig
+from course.ppo import PPOConfig
+from course.progress import progress
+from course.reinforce import ReinforceConfig, episode_batch
+from course.rollout import EnvState, Rollout, make_vector_env, stagger
+
+# --------------------------------------------------------------------------- the student's functions
+
+_TOLD: weakref.WeakSet = weakref.WeakSet()  # functions already reported as called once per seed
+
+
+class Seedwise:
+    """``fn`` applied to each seed's slice of its arguments, the results stacked: ``in_dims[j]`` is 0
+    for an argument with a leading seed dimension and None for one shared by all seeds (a float).
+
+    First through ``torch.func.vmap`` (one call for all seeds); if vmap cannot run ``fn``, from then
+    on one call per seed, and one printed line says so, once per function."""
+
+    def __init__(self, fn: Callable, in_dims: tuple[int | None, ...], name: str):
+        self.fn, self.in_dims, self.name = fn, in_dims, name
+        self.vmapped = torch.func.vmap(fn, in_dims=in_dims)
+        self.per_seed = False
+
+    def __call__(self, *args):
+        if not self.per_seed:
+            try:
+                return self.vmapped(*args)
+            except Exception as exc:  # noqa: BLE001 -- any failure to trace: call it seed by seed
+                self.per_seed = True
+                self._tell(exc)
+        n_seeds = next(a.shape[0] for a, d in zip(args, self.in_dims) if d == 0)
+        outs = [self.fn(*(a[k] if d == 0 else a for a, d in zip(args, self.in_dims))) for k in range(n_seeds)]
+        if isinstance(outs[0], tuple):
+            return tuple(torch.stack(parts) for parts in zip(*outs))
+        return torch.stack(outs)
+
+    def _tell(self, exc: Exception) -> None:
+        try:
+            if self.fn in _TOLD:
+                return
+            _TOLD.add(self.fn)
+        except TypeError:  # not weak-referenceable (a builtin): say it every time
+            pass
+        reason = str(exc).strip().splitlines()[0][:120] if str(exc).strip() else ""
+        print(f"{self.name} ({getattr(self.fn, '__name__', 'function')}) does not run under torch.func.vmap "
+              f"({type(exc).__name__}: {reason}); calling it once per seed instead (same results, slower)")
+
+
+# --------------------------------------------------------------------------- the batched network
+
+def seed_networks(observation_space: gym.Space, action_space: gym.Space, config, seeds: Sequence[int]) -> list[nn.Module]:
+    """Each seed's actor-critic, initialised as the unbatched agents do (``torch.manual_seed(seed)``, then
+    the network); the caller's global random state is left as it was."""
+    nets = []
+    with torch.random.fork_rng(devices=[]):
+        for seed in seeds:
+            torch.manual_seed(seed)
+            if isinstance(action_space, gym.spaces.Discrete):
+                nets.append(CategoricalActorCritic(observation_space.shape[0], int(action_space.n), config.hidden))
+            else:
+                nets.append(GaussianActorCritic(observation_space.shape[0], action_space, config.hidden,
+                                                config.log_std_init))
+    return nets
+
+
+class BatchedActorCritic(nn.Module):
+    """S actor-critics of one architecture as one module: each parameter stacked over a leading seed
+    dimension (``(S, *shape)``), in the unbatched network's parameter order. The same calls as the
+    unbatched networks, on ``(S, B, obs_dim)`` observations: ``dist`` (batch shape ``(S, B)``),
+    ``value`` ``(S, B)``, ``mode``; :meth:`seed_network` gives seed k's own unbatched copy back."""
+
+    def __init__(self, nets: Sequence[nn.Module]):
+        super().__init__()
+        template = nets[0]
+        self._template = [copy.deepcopy(template)]  # in a list: not a submodule, its parameters not ours
+        self.names = [name for name, _ in template.named_parameters()]
+        per_net = [dict(net.named_parameters()) for net in nets]
+        self.stacked = nn.ParameterList([nn.Parameter(torch.stack([p[name].detach() for p in per_net]))
+                                         for name in self.names])
+        self.discrete = isinstance(template, CategoricalActorCritic)
+        if not self.discrete:
+            self.register_buffer("center", template.center.clone())
+            self.register_buffer("half_width", template.half_width.clone())
+        self.layers = {part: [(f"{part}.{i}", m) for i, m in enumerate(getattr(template, part))]
+                       for part in ("actor", "critic")}
+
+    @property
+    def n_seeds(self) -> int:
+        return self.stacked[0].shape[0]
+
+    def param(self, name: str) -> torch.Tensor:
+        return self.stacked[self.names.index(name)]
+
+    def _mlp(self, part: str, x: torch.Tensor) -> torch.Tensor:
+        for name, module in self.layers[part]:
+            if not isinstance(module, nn.Linear):
+                x = module(x)  # the activation, elementwise
+                continue
+            weight, bias = self.param(f"{name}.weight"), self.param(f"{name}.bias")  # (S, out, in), (S, out)
+            if weight.shape[0] == 1:
+                # one seed: nn.Linear's own kernel, so that S = 1 is the unbatched run bit for bit (torch's
+                # baddbmm takes a naive loop below about 400 multiply-adds, which rounds differently)
+                x = F.linear(x[0], weight[0], bias[0])[None]
+            else:  # x @ W^T + b for every seed at once, bias (S, out) -> (S, 1, out)
+                x = torch.baddbmm(bias.unsqueeze(1), x, weight.transpose(1, 2))
+        return x  # (S, B, out)
+
+    def dist(self, obs: torch.Tensor) -> torch.distributions.Distribution:
+        """pi_theta(. | s) of every seed; obs (S, B, obs_dim); ``log_prob`` and ``entropy`` are (S, B)."""
+        if self.discrete:
+            return torch.distributions.Categorical(logits=self._mlp("actor", obs), validate_args=False)
+        mean = self.center + self.half_width * self._mlp("actor", obs)  # (S, B, act_dim)
+        std = (self.half_width * self.param("log_std").exp()).unsqueeze(1)  # (S, act_dim) -> (S, 1, act_dim)
+        return torch.distributions.Independent(torch.distributions.Normal(mean, std, validate_args=False), 1,
+                                               validate_args=False)
+
+    def value(self, obs: torch.Tensor) -> torch.Tensor:
+        return self._mlp("critic", obs).squeeze(-1)  # (S, B, 1) -> (S, B)
+
+    def seed_network(self, k: int) -> nn.Module:
+        """Seed k's parameters in an unbatched network of the template's class (a copy)."""
+        net = copy.deepcopy(self._template[0])
+        with torch.no_grad():
+            for name, p in net.named_parameters():
+                p.copy_(self.param(name)[k])
+        return net
+
+
+def clip_grad_norm_per_seed(params: Sequence[torch.Tensor], max_norm: float) -> torch.Tensor:
+    """``torch.nn.utils.clip_grad_norm_`` for each seed apart: seed k's global norm is over the k-th slices
+    of all gradients, and only those slices are scaled. Returns the norms before clipping, (S,)."""
+    grads = [p.grad for p in params if p.grad is not None]
+    n_seeds = grads[0].shape[0]
+    norms = torch.stack([torch.linalg.vector_norm(g.reshape(n_seeds, -1), 2, dim=1) for g in grads], dim=1)  # (S, P)
+    total = torch.linalg.vector_norm(norms, 2, dim=1)  # (S,)
+    coef = torch.clamp(max_norm / (total + 1e-6), max=1.0)  # as torch's: max_norm / (norm + 1e-6), at most 1
+    for g in grads:
+        g.mul_(coef.view(n_seeds, *[1] * (g.dim() - 1)))
+    return total
+
+
+class SeedAgent:
+    """One seed of a batched run, unbatched again: its trained network and the policy evaluation plays
+    (the most likely action, clipped to the box), as the unbatched agents' ``net`` and ``policy``."""
+
+    def __init__(self, net: nn.Module, action_space: gym.Space):
+        self.net = net
+        self.discrete = isinstance(action_space, gym.spaces.Discrete)
+        if not self.discrete:
+            self.low, self.high = action_space.low, action_space.high
+
+    @torch.no_grad()
+    def policy(self, obs: np.ndarray):
+        action = self.net.mode(as_tensor(obs)[None])[0]
+        return int(action) if self.discrete else np.clip(action.numpy(), self.low, self.high)
+
+
+# --------------------------------------------------------------------------- the batched agents
+
+class _BatchedAgent:
+    """What the three agents share: the stacked network, per-seed generators, acting, clipping."""
+
+    def __init__(self, env_spaces: tuple[gym.Space, gym.Space], config, seeds: Sequence[int]):
+        self.observation_space, self.action_space = env_spaces
+        self.config, self.seeds = config, list(seeds)
+        self.net = BatchedActorCritic(seed_networks(*env_spaces, config, seeds))
+        self.generators = [torch.Generator().manual_seed(seed) for seed in seeds]  # action sampling, per seed
+
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """obs (S, N, obs_dim) -> actions (S, N) or (S, N, act_dim), log-probabilities (S, N), values (S, N);
+        each seed samples from its own generator, as its unbatched agent would."""
+        dist = self.net.dist(obs)
+        if self.net.discrete:
+            probs = dist.probs  # (S, N, n_actions)
+            actions = torch.stack([torch.multinomial(probs[k], 1, generator=g).squeeze(-1)
+                                   for k, g in enumerate(self.generators)])
+        else:
+            base = dist.base_dist
+            loc, scale = base.loc, base.scale.expand_as(base.loc)  # (S, N, act_dim)
+            actions = torch.stack([loc[k] + scale[k] * torch.randn(loc[k].shape, generator=g)
+                                   for k, g in enumerate(self.generators)])
+        return actions, dist.log_prob(actions), self.net.value(obs)
+
+    def to_env(self, actions: torch.Tensor) -> np.ndarray:
+        """One seed's sampled actions as its vector environment takes them (clipped to the box)."""
+        if self.net.discrete:
+            return actions.numpy()
+        return np.clip(actions.numpy(), self.action_space.low, self.action_space.high)
+
+    def seed_agent(self, k: int) -> SeedAgent:
+        return SeedAgent(self.net.seed_network(k), self.action_space)
+
+    def step(self, losses: torch.Tensor) -> None:
+        """One optimiser step for all seeds from their losses (S,): the sum's gradient is each seed's own."""
+        self.optimizer.zero_grad(set_to_none=True)
+        losses.sum().backward()  # never the mean over seeds: that would scale every gradient by 1/S
+        if self.config.max_grad_norm is not None:
+            clip_grad_norm_per_seed(list(self.net.parameters()), self.config.max_grad_norm)
+        self.optimizer.step()
+
+
+def _flat(x: torch.Tensor) -> torch.Tensor:
+    return x.reshape(x.shape[0], -1, *x.shape[3:])  # (S, T, N, ...) -> (S, T * N, ...)
+
+
+_ADVANTAGES_DIMS = (0, 0, 0, 0, 0, None, None)  # rewards, values, next_values, terminated, truncated; gamma, lam
+
+
+class BatchedA2C(_BatchedAgent):
+    """:class:`course.onpolicy.A2CAgent`'s update for S seeds at once (same Adam, fused)."""
+
+    def __init__(self, env_spaces, config: A2CConfig, seeds, *, advantages: Callable, loss: Callable,
+                 normalize: Callable | None = None):
+        super().__init__(env_spaces, config, seeds)
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr, fused=True)
+        self.advantages = Seedwise(advantages, _ADVANTAGES_DIMS, "advantages")
+        self.loss = Seedwise(loss, (0, 0, 0, 0, 0, None, None), "loss")
+        self.normalize = Seedwise(normalize, (0,), "normalize") if normalize is not None else None
+
+    def update(self, rollout: Rollout) -> dict[str, torch.Tensor]:
+        c = self.config
+        advantages, returns = self.advantages(rollout.rewards, rollout.values, rollout.next_values,
+                                              rollout.terminated, rollout.truncated, c.gamma, c.gae_lambda)
+        obs, actions = _flat(rollout.obs), _flat(rollout.actions)  # (S, B = T * N, ...)
+        advantages, returns = _flat(advantages), _flat(returns)  # (S, T, N) -> (S, B)
+        if self.normalize is not None:
+            advantages = self.normalize(advantages)
+        dist = self.net.dist(obs)
+        log_probs, entropy, values = dist.log_prob(actions), dist.entropy(), self.net.value(obs)  # (S, B) each
+        losses = self.loss(log_probs, values, entropy, advantages, returns, c.value_coef, c.entropy_coef)  # (S,)
+        self.step(losses)
+        return {"loss": losses.detach(), "entropy": entropy.detach().mean(1)}
+
+
+class BatchedPPO(_BatchedAgent):
+    """:class:`course.ppo.PPOAgent`'s update for S seeds at once: each seed its own minibatch order."""
+
+    def __init__(self, env_spaces, config: PPOConfig, seeds, *, ratio: Callable, surrogate: Callable,
+                 diagnostics: Callable | None = None, advantages: Callable = gae):
+        if config.target_kl is not None:
+            raise NotImplementedError("target_kl stops each seed's epochs at its own step; use course.ppo.train_ppo")
+        super().__init__(env_spaces, config, seeds)
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr, eps=config.adam_eps)
+        self.advantages = Seedwise(advantages, _ADVANTAGES_DIMS, "advantages")
+        self.ratio = Seedwise(ratio, (0, 0), "ratio")
+        self.surrogate = Seedwise(surrogate, (0, 0, None), "surrogate")
+        self.diagnostics = Seedwise(diagnostics, (0, 0, None), "diagnostics") if diagnostics is not None else None
+        self.shuffles = [torch.Generator().manual_seed(seed + 1) for seed in seeds]  # minibatch order, per seed
+        self.done_steps = 0  # per seed (every seed steps the same)
+
+    def update(self, rollout: Rollout) -> dict[str, torch.Tensor]:
+        c = self.config
+        frac = max(1.0 - self.done_steps / c.total_steps, 0.0) if c.anneal else 1.0  # as PPOAgent._schedule
+        lr, eps = c.lr * frac, (math.inf if c.clip_eps is None else c.clip_eps * frac)
+        for group in self.optimizer.param_groups:
+            group["lr"] = lr
+        self.done_steps += rollout.rewards[0].numel()
+        advantages, returns = self.advantages(rollout.rewards, rollout.values, rollout.next_values,
+                                              rollout.terminated, rollout.truncated, c.gamma, c.gae_lambda)
+        obs, actions, old_log_probs = _flat(rollout.obs), _flat(rollout.actions), _flat(rollout.log_probs)
+        advantages, returns = _flat(advantages), _flat(returns)  # (S, B)
+        n_seeds, B = advantages.shape
+        rows = torch.arange(n_seeds)[:, None]  # (S, 1), with a (S, b) index: each seed's own minibatch
+        sums = torch.zeros(3, n_seeds, dtype=torch.float64)  # policy loss, value loss, entropy; as Python floats add
+        steps = 0
+        for _ in range(c.n_epochs):
+            order = torch.stack([torch.randperm(B, generator=g) for g in self.shuffles])  # (S, B)
+            for start in range(0, B, c.batch_size):
+                idx = order[:, start:start + c.batch_size]  # (S, b)
+                mb_obs = obs[rows, idx]  # (S, b, obs_dim)
+                dist = self.net.dist(mb_obs)
+                new_log_probs = dist.log_prob(actions[rows, idx])  # (S, b)
+                adv = advantages[rows, idx]
+                if c.normalize_advantages and idx.shape[1] > 1:
+                    adv = (adv - adv.mean(1, keepdim=True)) / (adv.std(1, keepdim=True) + 1e-8)
+                policy_loss = self.surrogate(self.ratio(new_log_probs, old_log_probs[rows, idx]), adv, eps)  # (S,)
+                value_loss = ((returns[rows, idx] - self.net.value(mb_obs)) ** 2).mean(1)  # (S,)
+                entropy = dist.entropy().mean(1)  # (S,)
+                self.step(policy_loss + c.value_coef * value_loss - c.entropy_coef * entropy)
+                steps += 1
+                sums += torch.stack([policy_loss.detach(), value_loss.detach(), entropy.detach()]).double()
+        logs = dict(zip(("policy_loss", "value_loss", "entropy"), sums / max(steps, 1)))
+        logs["epochs"] = torch.full((n_seeds,), float(c.n_epochs))
+        logs["lr"] = torch.full((n_seeds,), lr, dtype=torch.float64)
+        logs["clip_eps"] = torch.full((n_seeds,), eps, dtype=torch.float64)
+        if self.diagnostics is not None:  # how far this update moved each seed's policy, on its whole rollout
+            with torch.no_grad():
+                kl, clip_fraction = self.diagnostics(self.net.dist(obs).log_prob(actions), old_log_probs, eps)
+            logs["approx_kl"], logs["clip_fraction"] = kl, clip_fraction
+        return logs
+
+
+class BatchedReinforce(_BatchedAgent):
+    """:class:`course.reinforce.ReinforceAgent`'s update for S seeds at once (same Adam, not fused)."""
+
+    def __init__(self, env_spaces, config: ReinforceConfig, seeds, *, reward_to_go: Callable, loss: Callable,
+                 advantages: Callable | None = None):
+        if config.baseline and advantages is None:
+            raise ValueError("config.baseline needs the advantages function")
+        super().__init__(env_spaces, config, seeds)
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr)
+        self.reward_to_go = Seedwise(reward_to_go, (0, 0, 0, 0, None), "reward_to_go")
+        self.loss = Seedwise(loss, (0, 0), "loss")
+        self.advantages = Seedwise(advantages, (0, 0), "advantages") if config.baseline else None
+
+    def update(self, rollout: Rollout) -> dict[str, torch.Tensor]:
+        c = self.config
+        n_seeds, T, N = rollout.rewards.shape
+        # seed-major columns (T, S * N): course.reinforce.episode_batch lays them out worker by worker, so
+        # seed k's batch is the k-th block of N * T steps, exactly its unbatched episode batch
+        wide = Rollout(*(x.transpose(0, 1).reshape(T, n_seeds * N, *x.shape[3:]) for x in rollout))
+        batch = type(episode_batch(wide))(*(x.reshape(n_seeds, N * T, *x.shape[1:]) for x in episode_batch(wide)))
+        returns = self.reward_to_go(batch.rewards, batch.terminated, batch.truncated, batch.next_values, c.gamma)
+        values = self.net.value(batch.obs)  # (S, B), with gradient into the critics
+        weights = self.advantages(returns, values) if c.baseline else returns
+        dist = self.net.dist(batch.obs)
+        log_probs, entropy = dist.log_prob(batch.actions), dist.entropy()  # (S, B)
+        policy_loss = self.loss(log_probs, weights)  # (S,)
+        value_loss = ((returns.detach() - values) ** 2).mean(1)
+        self.step(policy_loss + c.value_coef * value_loss - c.entropy_coef * entropy.mean(1))
+        return {"policy_loss": policy_loss.detach(), "value_loss": value_loss.detach(),
+                "entropy": entropy.detach().mean(1), "episodes_per_batch": (batch.terminated + batch.truncated).sum(1)}
+
+
+# --------------------------------------------------------------------------- the batched loop
+
+@torch.no_grad()
+def collect_seeds(envs: Sequence[gym.vector.VectorEnv], states: Sequence[EnvState], n_steps: int,
+                  agent: _BatchedAgent, on_step: Callable[[int, int, np.ndarray, np.ndarray], None]) -> Rollout:
+    """:func:`course.rollout.collect` for S seeds: ``n_steps`` steps of every seed's vector environment
+    with one batched forward pass per step; returns a Rollout whose fields are ``(S, T, N, ...)``.
+    ``on_step(k, t, rewards (N,), ended (N,))`` sees seed k's step t."""
+    S, T, N = len(envs), n_steps, envs[0].num_envs
+    obs_dim = envs[0].single_observation_space.shape[0]
+    action_shape = envs[0].single_action_space.shape
+    discrete = action_shape == ()
+    buf_obs = torch.zeros(S, T, N, obs_dim)
+    buf_actions = torch.zeros(S, T, N, *action_shape, dtype=torch.int64 if discrete else torch.float32)
+    log_probs, values, rewards, terminated, truncated, next_values = (torch.zeros(S, T, N) for _ in range(6))
+    finals: list[list[tuple[int, int, np.ndarray]]] = [[] for _ in range(S)]  # per seed, (t, i, s_{t+1})
+    for t in range(T):
+        obs = torch.as_tensor(np.stack([s.obs for s in states]), dtype=torch.float32)  # (S, N, obs_dim)
+        actions, lp, v = agent.act(obs)
+        buf_obs[:, t], buf_actions[:, t], log_probs[:, t], values[:, t] = obs, actions, lp, v
+        for k, (env, state) in enumerate(zip(envs, states)):
+            next_obs, r, term, trunc, info = env.step(agent.to_env(actions[k]))
+            rewards[k, t] = torch.as_tensor(r, dtype=torch.float32)
+            terminated[k, t] = torch.as_tensor(term, dtype=torch.float32)
+            truncated[k, t] = torch.as_tensor(trunc, dtype=torch.float32)
+            ended = term | trunc
+            for i in np.flatnonzero(ended):  # SAME_STEP autoreset: next_obs[i] already starts the next episode
+                finals[k].append((t, int(i), info["final_obs"][i]))
+            on_step(k, t, r, ended)
+            state.obs = next_obs
+    # V(s_{t+1}) as course.rollout.collect: the next row, then the last row and the real final observations
+    next_values[:, :-1] = values[:, 1:]
+    next_values[:, -1] = agent.net.value(torch.as_tensor(np.stack([s.obs for s in states]), dtype=torch.float32))
+    most = max(len(f) for f in finals)
+    if most:
+        padded = np.zeros((S, most, obs_dim), dtype=np.float32)  # (S, E_max, obs_dim), each seed's E_k first
+        for k, f in enumerate(finals):
+            if f:
+                padded[k, :len(f)] = np.stack([x[2] for x in f])
+        final_values = agent.net.value(torch.as_tensor(padded))  # (S, E_max)
+        for k, f in enumerate(finals):
+            if f:
+                rows, cols, _ = zip(*f)
+                next_values[k, list(rows), list(cols)] = final_values[k, :len(f)]
+    return Rollout(buf_obs, buf_actions, log_probs, values, rewards, terminated, truncated, next_values)
+
+
+def run_seeds_batched(env_id: str, agent: _BatchedAgent, *, n_envs: int, n_steps: int, total_steps: int,
+                      schedule: EvalSchedule, stagger_steps: int = 0, show_progress: bool = True,
+                      desc: str = "training", env_kwargs: dict | None = None) -> list[RunResult]:
+    """The rollout loop (:mod:`course.onpolicy`'s ``run_on_policy``) for the S seeds of ``agent`` at once:
+    collect, one update for all, evaluate each seed on its own environment (``eval_seed(seed)``) at the
+    same steps as the unbatched loop. A seed whose evaluation reaches ``schedule.stop_at`` keeps the
+    result of that moment; the batch stops once every seed has."""
+    env_kwargs = env_kwargs or {}
+    seeds = agent.seeds
+    envs = [make_vector_env(env_id, n_envs, seed, **env_kwargs) for seed in seeds]
+    states = []
+    for env, seed in zip(envs, seeds):
+        obs, _ = env.reset()  # each sub-environment's first reset is seeded (make_vector_env)
+        states.append(EnvState(obs))
+        stagger(env, states[-1], stagger_steps, np.random.default_rng(seed))
+    eval_envs = [make_env(env_id, seed=eval_seed(seed), **env_kwargs) for seed in seeds]
+    episodes = [EpisodeLog(n_envs) for _ in seeds]
+    logs: list[dict[str, list[float]]] = [{} for _ in seeds]
+    evals: list[list[tuple[int, float, float]]] = [[] for _ in seeds]  # (step, return, train seconds)
+    results: list[RunResult | None] = [None] * len(seeds)
+    per_iteration = n_envs * n_steps
+    iterations = total_steps // per_iteration
+    last_step, next_eval = iterations * per_iteration, schedule.eval_every
+    train_seconds = update_seconds = 0.0
+    done_steps = 0
+
+    def on_step(k, t, rewards, ended):
+        if results[k] is None:  # the environment step reached with row t, as run_on_policy counts them
+            episodes[k].record(rewards, ended, done_steps + (t + 1) * n_envs)
+
+    def finish(k, solved: bool) -> RunResult:
+        steps, returns, clock = (list(x) for x in zip(*evals[k])) if evals[k] else ([], [], [])
+        return RunResult(agent.seed_agent(k), np.array(episodes[k].returns), np.array(episodes[k].ends, dtype=np.int64),
+                         np.array(steps, dtype=np.int64), np.array(returns), train_seconds, update_seconds,
+                         steps[-1] if solved else None, clock[-1] if solved else None, None,
+                         {key: list(v) for key, v in logs[k].items()}, clock)
+
+    bar = progress(range(1, iterations + 1), desc=f"{desc}, {len(seeds)} seeds") if show_progress else None
+    tick = time.perf_counter()
+    for i in bar if bar is not None else range(1, iterations + 1):
+        step = i * per_iteration
+        rollout = collect_seeds(envs, states, n_steps, agent, on_step)
+        done_steps = step  # the steps before the next rollout
+        start = time.perf_counter()
+        values = {key: v.tolist() for key, v in agent.update(rollout).items()}  # key -> S numbers
+        update_seconds += time.perf_counter() - start
+        for k in range(len(seeds)):
+            if results[k] is None:
+                for key, v in values.items():
+                    logs[k].setdefault(key, []).append(v[k])
+        if step < next_eval and step < min(total_steps, last_step):
+            continue
+        while next_eval <= step:
+            next_eval += schedule.eval_every
+        train_seconds += time.perf_counter() - tick  # evaluations off the clock
+        for k in range(len(seeds)):
+            if results[k] is None:
+                score = evaluate(agent.seed_agent(k).policy, eval_envs[k], schedule.eval_episodes)
+                evals[k].append((step, score, train_seconds))
+                if schedule.stop_at is not None and score >= schedule.stop_at:
+                    results[k] = finish(k, solved=True)
+        tick = time.perf_counter()
+        if all(r is not None for r in results):
+            break
+    train_seconds += time.perf_counter() - tick
+    for env in (*envs, *eval_envs):
+        env.close()
+    if bar is not None:
+        bar.close()
+    return [r if r is not None else finish(k, solved=False) for k, r in enumerate(results)]
+
+
+# --------------------------------------------------------------------------- the trainers
+
+def _spaces(env_id: str, env_kwargs: dict | None):
+    return spaces(env_id, **(env_kwargs or {}))
+
+
+def _schedule(config) -> EvalSchedule:
+    return EvalSchedule(config.eval_every, config.eval_episodes, config.stop_at)
+
+
+def train_a2c_seeds(env_id: str, seeds: Sequence[int], *, advantages: Callable, loss: Callable,
+                    config: A2CConfig = A2CConfig(), normalize: Callable | None = None, show_progress: bool = True,
+                    desc: str = "A2C", env_kwargs: dict | None = None) -> list[RunResult]:
+    """``[train_a2c(env_id, ..., seed=s) for s in seeds]`` (course.onpolicy), the seeds batched."""
+    agent = BatchedA2C(_spaces(env_id, env_kwargs), config, seeds, advantages=advantages, loss=loss,
+                       normalize=normalize if config.normalize_advantages else None)
+    return run_seeds_batched(env_id, agent, n_envs=config.n_envs, n_steps=config.n_steps, total_steps=config.total_steps,
+                             schedule=_schedule(config), stagger_steps=config.stagger, show_progress=show_progress,
+                             desc=desc, env_kwargs=env_kwargs)
+
+
+def train_ppo_seeds(env_id: str, seeds: Sequence[int], *, ratio: Callable, surrogate: Callable,
+                    diagnostics: Callable | None = None, advantages: Callable = gae, config: PPOConfig = PPOConfig(),
+                    show_progress: bool = True, desc: str = "PPO", env_kwargs: dict | None = None) -> list[RunResult]:
+    """``[train_ppo(env_id, ..., seed=s) for s in seeds]`` (course.ppo), the seeds batched."""
+    agent = BatchedPPO(_spaces(env_id, env_kwargs), config, seeds, ratio=ratio, surrogate=surrogate,
+                       diagnostics=diagnostics, advantages=advantages)
+    return run_seeds_batched(env_id, agent, n_envs=config.n_envs, n_steps=config.n_steps, total_steps=config.total_steps,
+                             schedule=_schedule(config), stagger_steps=config.stagger, show_progress=show_progress,
+                             desc=desc, env_kwargs=env_kwargs)
+
+
+def train_reinforce_seeds(env_id: str, seeds: Sequence[int], *, reward_to_go: Callable, loss: Callable,
+                          advantages: Callable | None = None, config: ReinforceConfig = ReinforceConfig(),
+                          show_progress: bool = True, desc: str = "REINFORCE",
+                          env_kwargs: dict | None = None) -> list[RunResult]:
+    """``[train_reinforce(env_id, ..., seed=s) for s in seeds]`` (course.reinforce), the seeds batched."""
+    agent = BatchedReinforce(_spaces(env_id, env_kwargs), config, seeds, reward_to_go=reward_to_go, loss=loss,
+                             advantages=advantages)
+    return run_seeds_batched(env_id, agent, n_envs=config.n_envs, n_steps=config.n_steps, total_steps=config.total_steps,
+                             schedule=_schedule(config), show_progress=show_progress, desc=desc, env_kwargs=env_kwargs)
