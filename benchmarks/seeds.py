@@ -1,16 +1,30 @@
-"""Seeds across cores: wall time of the same seeds one after the other and through course.seeds.run_seeds.
+"""Seeds across cores and seeds batched: wall time of the same seeds one after the other, through
+course.seeds.run_seeds, and (on-policy) through course.batched.
 
     .venv/bin/python benchmarks/seeds.py [--seeds 4] [--jobs N] [--steps 20000] [a2c dqn td3]
+    .venv/bin/python benchmarks/seeds.py network          # baddbmm vs functional_call + vmap, 64 x 64
+    .venv/bin/python benchmarks/seeds.py per-seed [--updates 40]   # batched cost per seed, S = 1, 4, 8, 16
+    .venv/bin/python benchmarks/seeds.py nb09 nb10 [--scale 0.25]  # the notebooks' multi-seed experiments
+    .venv/bin/python benchmarks/seeds.py stats [--seeds 10]        # batched vs unbatched: the same statistics?
 
-Each experiment runs twice, side by side in this process: ``COURSE_JOBS=1`` (the sequential path)
-and ``--jobs`` workers (default: the cores). It prints both wall times, their ratio, and whether the
-results agree bit for bit (they must: run_seeds promises the sequential numbers). On a loaded
-machine the ratio moves; compare it only within one run.
+``a2c``, ``dqn``, ``td3`` run twice, side by side in this process: ``COURSE_JOBS=1`` (the sequential
+path) and ``--jobs`` workers (default: the cores). It prints both wall times, their ratio, and whether
+the results agree bit for bit (they must: run_seeds promises the sequential numbers).
+
+``per-seed`` trains one unbatched seed and S batched seeds for the same number of updates, alternating
+(unbatched, batched, unbatched, ...) so that both see the same load, and prints the batched cost per
+seed over the unbatched cost of one seed, for the whole training and for its updates alone. ``nb09``
+and ``nb10`` time notebook 09's workers experiment (20 seeds x 3 settings) and notebook 10's epochs
+experiment (10 seeds x 2 arms) sequentially, through run_seeds, batched (one batched run per setting)
+and batched with the settings spread over run_seeds; ``--scale`` shrinks every run's steps (1: the full
+mode's). ``stats`` compares the batched and the unbatched trainer's final returns over ``--seeds`` seeds.
+On a loaded machine every time moves; compare ratios only within one run.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -20,12 +34,15 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from course.batched import BatchedActorCritic, seed_networks, train_a2c_seeds, train_ppo_seeds  # noqa: E402
 from course.dqn import DQNConfig, train_dqn  # noqa: E402
+from course.envs import spaces  # noqa: E402
 from course.loop import LoopConfig  # noqa: E402
 from course.offpolicy import TD3Config, train_td3  # noqa: E402
 from course.onpolicy import A2CConfig, train_a2c  # noqa: E402
+from course.ppo import PPOConfig, train_ppo  # noqa: E402
 from course.seeds import default_jobs, run_seeds  # noqa: E402
-from solutions import nb03_dqn, nb06_ddpg, nb07_td3, nb09_a2c_gae  # noqa: E402
+from solutions import nb03_dqn, nb06_ddpg, nb07_td3, nb09_a2c_gae, nb10_ppo  # noqa: E402
 
 
 def experiments(steps: int) -> dict:
@@ -41,17 +58,172 @@ def experiments(steps: int) -> dict:
     }
 
 
+def load() -> str:
+    one, five, _ = os.getloadavg()
+    return f"load average {one:.1f} (1 min), {five:.1f} (5 min) on {os.cpu_count()} cores"
+
+
+# ----------------------------------------------------------------------------- seeds batched (course.batched)
+
+def a2c_seeds(seeds, config: A2CConfig):
+    return train_a2c_seeds("CartPole-v1", seeds, advantages=nb09_a2c_gae.gae_advantages, loss=nb09_a2c_gae.a2c_loss,
+                           config=config, show_progress=False)
+
+
+def a2c_one(seed, config: A2CConfig):
+    return train_a2c("CartPole-v1", advantages=nb09_a2c_gae.gae_advantages, loss=nb09_a2c_gae.a2c_loss, config=config,
+                     seed=seed, show_progress=False)
+
+
+def ppo_seeds(seeds, config: PPOConfig):
+    return train_ppo_seeds("CartPole-v1", seeds, ratio=nb10_ppo.probability_ratio,
+                           surrogate=nb10_ppo.clipped_surrogate_loss, diagnostics=nb10_ppo.ppo_diagnostics,
+                           config=config, show_progress=False)
+
+
+def ppo_one(seed, config: PPOConfig):
+    return train_ppo("CartPole-v1", ratio=nb10_ppo.probability_ratio, surrogate=nb10_ppo.clipped_surrogate_loss,
+                     diagnostics=nb10_ppo.ppo_diagnostics, config=config, seed=seed, show_progress=False)
+
+
+def network(repeats: int = 200) -> None:
+    """One PPO minibatch step's network work (two 64 x 64 tanh MLPs, 256 observations, forward, backward) for
+    S seeds: stacked parameters through torch.baddbmm (course.batched) vs torch.func.functional_call under vmap."""
+    from torch.func import functional_call, vmap
+
+    obs_space, act_space = spaces("CartPole-v1")
+    print(f"network: forward + backward of actor and critic, minibatch 256, ms per call ({load()})")
+    for S in (1, 4, 8, 16):
+        nets = seed_networks(obs_space, act_space, PPOConfig(), range(S))
+        batched = BatchedActorCritic(nets)
+        template = nets[0]
+        stacked = {name: p.detach().clone().requires_grad_() for name, p in
+                   zip(batched.names, batched.stacked)}
+        obs, actions = torch.randn(S, 256, 4), torch.randint(0, 2, (S, 256))
+
+        def by_baddbmm():
+            loss = (batched.dist(obs).log_prob(actions).mean(1) + batched.value(obs).pow(2).mean(1)).sum()
+            loss.backward()
+
+        def by_vmap():
+            def one(params, o, a):
+                logits = functional_call(template.actor, {k[6:]: v for k, v in params.items() if k.startswith("actor.")}, (o,))
+                value = functional_call(template.critic, {k[7:]: v for k, v in params.items() if k.startswith("critic.")}, (o,))
+                return torch.distributions.Categorical(logits=logits).log_prob(a).mean() + value.pow(2).mean()
+            vmap(one)(stacked, obs, actions).sum().backward()
+
+        times = {}
+        for name, fn in (("baddbmm", by_baddbmm), ("vmap", by_vmap)) * 2:  # twice, interleaved: the second counts
+            fn()
+            tick = time.perf_counter()
+            for _ in range(repeats):
+                fn()
+            times[name] = (time.perf_counter() - tick) / repeats * 1e3
+        print(f"  S = {S:2d}: baddbmm {times['baddbmm']:.2f} ms, functional_call + vmap {times['vmap']:.2f} ms, "
+              f"ratio vmap / baddbmm {times['vmap'] / times['baddbmm']:.2f}")
+
+
+def per_seed(updates: int) -> None:
+    """Batched cost per seed over one unbatched seed's, S = 1, 4, 8, 16, for A2C and PPO on CartPole."""
+    cases = {"A2C": (a2c_one, a2c_seeds, A2CConfig(total_steps=updates * 128, eval_every=10 ** 9, eval_episodes=1)),
+             "PPO": (ppo_one, ppo_seeds, PPOConfig(total_steps=updates * 256, eval_every=10 ** 9, eval_episodes=1))}
+    print(f"per-seed cost of the batched trainer, {updates} updates, CartPole ({load()})")
+    for name, (one, batch, config) in cases.items():
+        print(f"  {name} (N = {config.n_envs}, T = {config.n_steps}):")
+        for S in (1, 4, 8, 16):
+            alone, together = [], []
+            for _ in range(2):  # alternate, so that both see the same load
+                r = one(0, config)
+                alone.append((r.train_seconds, r.update_seconds))
+                rs = batch(list(range(S)), config)
+                together.append((rs[0].train_seconds, rs[0].update_seconds))
+            a, b = np.min(alone, axis=0), np.min(together, axis=0)
+            print(f"    S = {S:2d}: per seed, training {b[0] / S / a[0]:.2f} x one unbatched seed, "
+                  f"updates alone {b[1] / S / a[1]:.2f} x (one seed: {a[0]:.2f} s, of which updates {a[1]:.2f} s)")
+
+
+def notebook_experiments(name: str, scale: float, jobs: int) -> None:
+    """Notebook 09's workers experiment or notebook 10's epochs experiment: sequential, run_seeds, batched
+    (each setting's seeds in one batched run), batched with the settings on run_seeds."""
+    if name == "nb09":
+        n_updates, T = max(1, round(300 * scale)), A2CConfig().n_steps
+        settings = {"16 workers": A2CConfig(n_envs=16, total_steps=n_updates * 16 * T, eval_every=10 ** 9),
+                    "1 worker, same updates": A2CConfig(n_envs=1, total_steps=n_updates * T, eval_every=10 ** 9),
+                    "1 worker, same interactions": A2CConfig(n_envs=1, total_steps=n_updates * 16 * T,
+                                                             eval_every=10 ** 9)}
+        n_seeds, one, batch = 20, a2c_one, a2c_seeds
+    else:
+        total = max(256, round(60_000 * scale))
+        settings = {"M = 10": PPOConfig(total_steps=total, eval_every=10 ** 9, n_epochs=10, batch_size=64),
+                    "M = 1": PPOConfig(total_steps=total, eval_every=10 ** 9, n_epochs=1)}
+        n_seeds, one, batch = 10, ppo_one, ppo_seeds
+    tasks = [(k, s) for k in settings for s in range(n_seeds)]
+    print(f"{name}: {len(settings)} settings x {n_seeds} seeds, steps x {scale} of the full mode's ({load()})")
+    runs = {
+        "sequential": lambda: run_seeds(lambda t: one(t[1], settings[t[0]]), tasks, jobs=1, show_progress=False),
+        f"run_seeds, {jobs} jobs": lambda: run_seeds(lambda t: one(t[1], settings[t[0]]), tasks, jobs=jobs,
+                                                     show_progress=False),
+        "batched": lambda: [r for k in settings for r in batch(list(range(n_seeds)), settings[k])],
+        f"batched, settings on run_seeds ({jobs} jobs)": lambda: [
+            r for rs in run_seeds(lambda k: batch(list(range(n_seeds)), settings[k]), list(settings), jobs=jobs,
+                                  show_progress=False) for r in rs],
+    }
+    times = {}
+    for label, fn in runs.items():
+        tick = time.perf_counter()
+        fn()
+        times[label] = time.perf_counter() - tick
+    for label, seconds in times.items():
+        print(f"  {label:38s} {seconds:7.1f} s, {seconds / times['sequential']:.2f} of sequential")
+    print(f"  ({load()} at the end)")
+
+
+def stats(n_seeds: int, jobs: int) -> None:
+    """Batched vs unbatched (run_seeds over course.onpolicy / course.ppo) on CartPole at about notebook 09's and
+    10's fast-mode budgets: the final evaluation return (5 episodes) and the training return over the last
+    third, per seed; their median and spread."""
+    cases = {"A2C": (a2c_one, a2c_seeds, A2CConfig(total_steps=150 * 128, eval_every=10 ** 9)),
+             "PPO": (ppo_one, ppo_seeds, PPOConfig(total_steps=24_000, eval_every=10 ** 9))}
+    print(f"batched vs unbatched, {n_seeds} seeds each, CartPole ({load()})")
+    for name, (one, batch, config) in cases.items():
+        late = np.linspace(config.total_steps * 2 / 3, config.total_steps, 50).astype(int)
+        unbatched = run_seeds(lambda s: one(s, config), range(n_seeds), jobs=jobs, show_progress=False)
+        batched = batch(list(range(n_seeds)), config)
+        print(f"  {name}, {config.total_steps} steps:")
+        for label, rs in (("unbatched", unbatched), ("batched", batched)):
+            final = np.array([r.eval_returns[-1] for r in rs])
+            train = np.array([r.returns_on_grid(late).mean() for r in rs])
+            for what, v in (("final evaluation return", final), ("training return, last third", train)):
+                q10, q25, q50, q75, q90 = np.percentile(v, [10, 25, 50, 75, 90])
+                print(f"    {label:9s} {what:28s} median {q50:6.1f}, IQR [{q25:6.1f}, {q75:6.1f}], "
+                      f"10-90% [{q10:6.1f}, {q90:6.1f}], per seed {np.round(v).astype(int).tolist()}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("names", nargs="*", default=["a2c", "dqn", "td3"])
     parser.add_argument("--seeds", type=int, default=4)
     parser.add_argument("--jobs", type=int, default=default_jobs())
     parser.add_argument("--steps", type=int, default=20_000, help="A2C's steps; DQN gets a quarter, TD3 an eighth")
+    parser.add_argument("--updates", type=int, default=40, help="per-seed: updates per run")
+    parser.add_argument("--scale", type=float, default=1.0, help="nb09/nb10: fraction of the full mode's steps")
     args = parser.parse_args()
     torch.set_num_threads(1)
     found = experiments(args.steps)
     print(f"{args.seeds} seeds, {args.jobs} workers")
     for name in args.names:
+        if name == "network":
+            network()
+            continue
+        if name == "per-seed":
+            per_seed(args.updates)
+            continue
+        if name in ("nb09", "nb10"):
+            notebook_experiments(name, args.scale, args.jobs)
+            continue
+        if name == "stats":
+            stats(args.seeds, args.jobs)
+            continue
         times, results = {}, {}
         for jobs in (1, args.jobs):
             tick = time.perf_counter()

@@ -151,7 +151,9 @@ def test_seedwise_falls_back_only_where_vmap_fails(capsys):
 def test_seeds_that_reach_stop_at_keep_the_result_of_that_moment():
     config = A2CConfig(n_envs=4, n_steps=5, total_steps=800, eval_every=200, eval_episodes=1, stop_at=-1.0)
     stopped = a2c([0, 1], config=config)  # every CartPole return is >= 1 > -1: both stop at the first evaluation
+    assert [r.solved_step for r in stopped] == [200, 200] and [len(r.logs["loss"]) for r in stopped] == [10, 10]
+    assert [r.eval_steps.tolist() for r in stopped] == [[200], [200]] and max(stopped[0].episode_ends) <= 200
+    one, = a2c([1], config=config)
     alone = train_a2c("CartPole-v1", advantages=nb09.gae_advantages, loss=nb09.a2c_loss, config=config, seed=1,
                       show_progress=False)
-    assert [r.solved_step for r in stopped] == [200, 200] and len(stopped[1].logs["loss"]) == 200 // 20
-    assert same_run(stopped[1], alone) and alone.solved_step == 200
+    assert same_run(one, alone) and alone.solved_step == 200
