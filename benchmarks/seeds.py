@@ -11,9 +11,10 @@ course.seeds.run_seeds, and (on-policy) through course.batched.
 path) and ``--jobs`` workers (default: the cores). It prints both wall times, their ratio, and whether
 the results agree bit for bit (they must: run_seeds promises the sequential numbers).
 
-``per-seed`` trains one unbatched seed and S batched seeds for the same number of updates, alternating
-(unbatched, batched, unbatched, ...) so that both see the same load, and prints the batched cost per
-seed over the unbatched cost of one seed, for the whole training and for its updates alone. ``nb09``
+``per-seed`` times one update of an unbatched agent and of S batched seeds on the same rollout, and a
+whole training run of one unbatched seed and of S batched seeds, interleaved so that both see the same
+load, in CPU time (steadier than wall time on a shared machine), and prints the batched cost per seed
+over one unbatched seed's. ``nb09``
 and ``nb10`` time notebook 09's workers experiment (20 seeds x 3 settings) and notebook 10's epochs
 experiment (10 seeds x 2 arms) sequentially, through run_seeds, batched (one batched run per setting)
 and batched with the settings spread over run_seeds; ``--scale`` shrinks every run's steps (1: the full
@@ -34,13 +35,15 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from course.batched import BatchedActorCritic, seed_networks, train_a2c_seeds, train_ppo_seeds  # noqa: E402
+from course.batched import (BatchedA2C, BatchedActorCritic, BatchedPPO, seed_networks, train_a2c_seeds,  # noqa: E402
+                            train_ppo_seeds)
 from course.dqn import DQNConfig, train_dqn  # noqa: E402
 from course.envs import spaces  # noqa: E402
 from course.loop import LoopConfig  # noqa: E402
 from course.offpolicy import TD3Config, train_td3  # noqa: E402
-from course.onpolicy import A2CConfig, train_a2c  # noqa: E402
-from course.ppo import PPOConfig, train_ppo  # noqa: E402
+from course.onpolicy import A2CAgent, A2CConfig, train_a2c  # noqa: E402
+from course.ppo import PPOAgent, PPOConfig, train_ppo  # noqa: E402
+from course.rollout import EnvState, Rollout, RolloutBuffer, collect, make_vector_env  # noqa: E402
 from course.seeds import default_jobs, run_seeds  # noqa: E402
 from solutions import nb03_dqn, nb06_ddpg, nb07_td3, nb09_a2c_gae, nb10_ppo  # noqa: E402
 
@@ -86,60 +89,106 @@ def ppo_one(seed, config: PPOConfig):
                      diagnostics=nb10_ppo.ppo_diagnostics, config=config, seed=seed, show_progress=False)
 
 
+def cpu() -> float:
+    """CPU seconds of this process and of its waited-for children (run_seeds' workers): on a machine shared
+    with other jobs a far steadier clock than wall time, which also counts the waits for a core."""
+    t = os.times()
+    return time.process_time() + t.children_user + t.children_system
+
+
+def timed(fn, repeats: int) -> float:
+    """CPU milliseconds per call of ``fn``, after one call to warm up."""
+    fn()
+    tick = cpu()
+    for _ in range(repeats):
+        fn()
+    return (cpu() - tick) / repeats * 1e3
+
+
 def network(repeats: int = 200) -> None:
     """One PPO minibatch step's network work (two 64 x 64 tanh MLPs, 256 observations, forward, backward) for
     S seeds: stacked parameters through torch.baddbmm (course.batched) vs torch.func.functional_call under vmap."""
     from torch.func import functional_call, vmap
 
     obs_space, act_space = spaces("CartPole-v1")
-    print(f"network: forward + backward of actor and critic, minibatch 256, ms per call ({load()})")
-    for S in (1, 4, 8, 16):
+    print(f"network: forward + backward of actor and critic, minibatch 256, CPU ms per call ({load()})")
+    for S in (2, 4, 8, 16):  # S = 1 runs nn.Linear's own kernel in course.batched
         nets = seed_networks(obs_space, act_space, PPOConfig(), range(S))
         batched = BatchedActorCritic(nets)
         template = nets[0]
-        stacked = {name: p.detach().clone().requires_grad_() for name, p in
-                   zip(batched.names, batched.stacked)}
+        stacked = {name: p.detach().clone().requires_grad_() for name, p in zip(batched.names, batched.stacked)}
         obs, actions = torch.randn(S, 256, 4), torch.randint(0, 2, (S, 256))
 
         def by_baddbmm():
-            loss = (batched.dist(obs).log_prob(actions).mean(1) + batched.value(obs).pow(2).mean(1)).sum()
-            loss.backward()
+            (batched.dist(obs).log_prob(actions).mean(1) + batched.value(obs).pow(2).mean(1)).sum().backward()
+
+        def one(params, o, a):
+            logits = functional_call(template.actor, {k[6:]: v for k, v in params.items() if k.startswith("actor.")}, (o,))
+            value = functional_call(template.critic, {k[7:]: v for k, v in params.items() if k.startswith("critic.")}, (o,))
+            return torch.distributions.Categorical(logits=logits, validate_args=False).log_prob(a).mean() + value.pow(2).mean()
 
         def by_vmap():
-            def one(params, o, a):
-                logits = functional_call(template.actor, {k[6:]: v for k, v in params.items() if k.startswith("actor.")}, (o,))
-                value = functional_call(template.critic, {k[7:]: v for k, v in params.items() if k.startswith("critic.")}, (o,))
-                return torch.distributions.Categorical(logits=logits).log_prob(a).mean() + value.pow(2).mean()
             vmap(one)(stacked, obs, actions).sum().backward()
 
-        times = {}
-        for name, fn in (("baddbmm", by_baddbmm), ("vmap", by_vmap)) * 2:  # twice, interleaved: the second counts
-            fn()
-            tick = time.perf_counter()
-            for _ in range(repeats):
-                fn()
-            times[name] = (time.perf_counter() - tick) / repeats * 1e3
-        print(f"  S = {S:2d}: baddbmm {times['baddbmm']:.2f} ms, functional_call + vmap {times['vmap']:.2f} ms, "
-              f"ratio vmap / baddbmm {times['vmap'] / times['baddbmm']:.2f}")
+        times = {"baddbmm": [], "vmap": []}
+        for _ in range(3):  # interleaved, the best of three: both see the same load
+            times["baddbmm"].append(timed(by_baddbmm, repeats))
+            times["vmap"].append(timed(by_vmap, repeats))
+        a, b = min(times["baddbmm"]), min(times["vmap"])
+        print(f"  S = {S:2d}: baddbmm {a:.2f} ms, functional_call + vmap {b:.2f} ms, ratio vmap / baddbmm {b / a:.2f}")
 
 
-def per_seed(updates: int) -> None:
-    """Batched cost per seed over one unbatched seed's, S = 1, 4, 8, 16, for A2C and PPO on CartPole."""
-    cases = {"A2C": (a2c_one, a2c_seeds, A2CConfig(total_steps=updates * 128, eval_every=10 ** 9, eval_episodes=1)),
-             "PPO": (ppo_one, ppo_seeds, PPOConfig(total_steps=updates * 256, eval_every=10 ** 9, eval_episodes=1))}
-    print(f"per-seed cost of the batched trainer, {updates} updates, CartPole ({load()})")
-    for name, (one, batch, config) in cases.items():
-        print(f"  {name} (N = {config.n_envs}, T = {config.n_steps}):")
+def one_rollout(agent, config):
+    """One real CartPole rollout of ``agent`` (N x T steps), cloned out of the reused buffer."""
+    envs = make_vector_env("CartPole-v1", config.n_envs, 0)
+    state = EnvState(envs.reset()[0])
+    buffer = RolloutBuffer(config.n_steps, config.n_envs, 4)
+    rollout = collect(envs, state, buffer, agent.act, agent.value, agent.to_env)
+    envs.close()
+    return Rollout(*(x.clone() for x in rollout))
+
+
+def per_seed(updates: int, repeats: int) -> None:
+    """Batched cost per seed over one unbatched seed's, S = 1, 4, 8, 16, for A2C and PPO on CartPole: one
+    update alone (the issue's table), and a whole training run of ``updates`` updates (environments included)."""
+    a2c_config = A2CConfig(total_steps=updates * 128, eval_every=10 ** 9, eval_episodes=1)
+    ppo_config = PPOConfig(total_steps=updates * 256, eval_every=10 ** 9, eval_episodes=1)
+    env_spaces = spaces("CartPole-v1")
+    cases = {
+        "A2C": (lambda: A2CAgent(*env_spaces, advantages=nb09_a2c_gae.gae_advantages, loss=nb09_a2c_gae.a2c_loss,
+                                 config=a2c_config),
+                lambda S: BatchedA2C(env_spaces, a2c_config, range(S), advantages=nb09_a2c_gae.gae_advantages,
+                                     loss=nb09_a2c_gae.a2c_loss),
+                a2c_one, a2c_seeds, a2c_config),
+        "PPO": (lambda: PPOAgent(*env_spaces, ratio=nb10_ppo.probability_ratio, surrogate=nb10_ppo.clipped_surrogate_loss,
+                                 diagnostics=nb10_ppo.ppo_diagnostics, config=ppo_config),
+                lambda S: BatchedPPO(env_spaces, ppo_config, range(S), ratio=nb10_ppo.probability_ratio,
+                                     surrogate=nb10_ppo.clipped_surrogate_loss, diagnostics=nb10_ppo.ppo_diagnostics),
+                ppo_one, ppo_seeds, ppo_config),
+    }
+    print(f"per-seed cost of the batched trainer, CPU time, CartPole ({load()})")
+    for name, (make_one, make_batched, train_one, train_batched, config) in cases.items():
+        alone_agent = make_one()
+        rollout = one_rollout(alone_agent, config)
+        n = repeats if name == "A2C" else max(1, repeats // 20)  # PPO's update is M = 20 minibatch steps
+        print(f"  {name} (N = {config.n_envs}, T = {config.n_steps}; training runs of {updates} updates):")
         for S in (1, 4, 8, 16):
-            alone, together = [], []
-            for _ in range(2):  # alternate, so that both see the same load
-                r = one(0, config)
-                alone.append((r.train_seconds, r.update_seconds))
-                rs = batch(list(range(S)), config)
-                together.append((rs[0].train_seconds, rs[0].update_seconds))
-            a, b = np.min(alone, axis=0), np.min(together, axis=0)
-            print(f"    S = {S:2d}: per seed, training {b[0] / S / a[0]:.2f} x one unbatched seed, "
-                  f"updates alone {b[1] / S / a[1]:.2f} x (one seed: {a[0]:.2f} s, of which updates {a[1]:.2f} s)")
+            batched_agent = make_batched(S)
+            stacked = Rollout(*(x.expand(S, *x.shape).clone() for x in rollout))  # (S, T, N, ...)
+            alone, together, run_alone, run_together = [], [], [], []
+            for _ in range(2):  # interleaved, the best of two: both see the same load
+                alone.append(timed(lambda: alone_agent.update(rollout), n))
+                together.append(timed(lambda: batched_agent.update(stacked), n))
+                tick = cpu()
+                train_one(0, config)
+                run_alone.append(cpu() - tick)
+                tick = cpu()
+                train_batched(list(range(S)), config)
+                run_together.append(cpu() - tick)
+            a, b, ra, rb = min(alone), min(together), min(run_alone), min(run_together)
+            print(f"    S = {S:2d}: update {b:7.2f} ms for {S:2d} seeds = {b / S:6.2f} ms per seed-update, "
+                  f"{b / S / a:.2f} x one seed's {a:.2f} ms; whole run per seed {rb / S / ra:.2f} x one seed's "
+                  f"{ra:.2f} CPU-s")
 
 
 def notebook_experiments(name: str, scale: float, jobs: int) -> None:
@@ -168,13 +217,14 @@ def notebook_experiments(name: str, scale: float, jobs: int) -> None:
             r for rs in run_seeds(lambda k: batch(list(range(n_seeds)), settings[k]), list(settings), jobs=jobs,
                                   show_progress=False) for r in rs],
     }
-    times = {}
+    times, cpus = {}, {}
     for label, fn in runs.items():
-        tick = time.perf_counter()
+        tick, cpu_tick = time.perf_counter(), cpu()
         fn()
-        times[label] = time.perf_counter() - tick
-    for label, seconds in times.items():
-        print(f"  {label:38s} {seconds:7.1f} s, {seconds / times['sequential']:.2f} of sequential")
+        times[label], cpus[label] = time.perf_counter() - tick, cpu() - cpu_tick
+    for label in runs:
+        print(f"  {label:44s} wall {times[label]:7.1f} s = {times[label] / times['sequential']:.2f} of sequential; "
+              f"CPU {cpus[label]:7.1f} s = {cpus[label] / cpus['sequential']:.2f} of sequential")
     print(f"  ({load()} at the end)")
 
 
@@ -206,6 +256,7 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=default_jobs())
     parser.add_argument("--steps", type=int, default=20_000, help="A2C's steps; DQN gets a quarter, TD3 an eighth")
     parser.add_argument("--updates", type=int, default=40, help="per-seed: updates per run")
+    parser.add_argument("--repeats", type=int, default=200, help="per-seed: A2C updates timed (PPO: a 20th)")
     parser.add_argument("--scale", type=float, default=1.0, help="nb09/nb10: fraction of the full mode's steps")
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -216,7 +267,7 @@ def main() -> None:
             network()
             continue
         if name == "per-seed":
-            per_seed(args.updates)
+            per_seed(args.updates, args.repeats)
             continue
         if name in ("nb09", "nb10"):
             notebook_experiments(name, args.scale, args.jobs)

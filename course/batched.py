@@ -82,13 +82,13 @@ class Seedwise:
         self.per_seed = False
 
     def __call__(self, *args):
-        if not self.per_seed:
+        n_seeds = next(a.shape[0] for a, d in zip(args, self.in_dims) if d == 0)
+        if not self.per_seed and n_seeds > 1:  # one seed: the plain call is cheaper than vmap's dispatch
             try:
                 return self.vmapped(*args)
             except Exception as exc:  # noqa: BLE001 -- any failure to trace: call it seed by seed
                 self.per_seed = True
                 self._tell(exc)
-        n_seeds = next(a.shape[0] for a, d in zip(args, self.in_dims) if d == 0)
         outs = [self.fn(*(a[k] if d == 0 else a for a, d in zip(args, self.in_dims))) for k in range(n_seeds)]
         if isinstance(outs[0], tuple):
             return tuple(torch.stack(parts) for parts in zip(*outs))
