@@ -6,6 +6,7 @@ course.seeds.run_seeds, and (on-policy) through course.batched.
     .venv/bin/python benchmarks/seeds.py per-seed [--updates 40]   # batched cost per seed, S = 1, 4, 8, 16
     .venv/bin/python benchmarks/seeds.py nb09 nb10 [--scale 0.25]  # the notebooks' multi-seed experiments
     .venv/bin/python benchmarks/seeds.py stats [--seeds 10]        # batched vs unbatched: the same statistics?
+                                            # (stats-a2c, stats-ppo: one algorithm)
 
 ``a2c``, ``dqn``, ``td3`` run twice, side by side in this process: ``COURSE_JOBS=1`` (the sequential
 path) and ``--jobs`` workers (default: the cores). It prints both wall times, their ratio, and whether
@@ -228,7 +229,7 @@ def notebook_experiments(name: str, scale: float, jobs: int) -> None:
     print(f"  ({load()} at the end)")
 
 
-def stats(n_seeds: int, jobs: int) -> None:
+def stats(n_seeds: int, jobs: int, only: str | None = None) -> None:
     """Batched vs unbatched (run_seeds over course.onpolicy / course.ppo) on CartPole at about notebook 09's and
     10's fast-mode budgets: the final evaluation return (5 episodes) and the training return over the last
     third, per seed; their median and spread."""
@@ -236,6 +237,8 @@ def stats(n_seeds: int, jobs: int) -> None:
              "PPO": (ppo_one, ppo_seeds, PPOConfig(total_steps=24_000, eval_every=10 ** 9))}
     print(f"batched vs unbatched, {n_seeds} seeds each, CartPole ({load()})")
     for name, (one, batch, config) in cases.items():
+        if only is not None and name.lower() != only:
+            continue
         late = np.linspace(config.total_steps * 2 / 3, config.total_steps, 50).astype(int)
         unbatched = run_seeds(lambda s: one(s, config), range(n_seeds), jobs=jobs, show_progress=False)
         batched = batch(list(range(n_seeds)), config)
@@ -272,8 +275,8 @@ def main() -> None:
         if name in ("nb09", "nb10"):
             notebook_experiments(name, args.scale, args.jobs)
             continue
-        if name == "stats":
-            stats(args.seeds, args.jobs)
+        if name.startswith("stats"):  # stats: A2C and PPO; stats-a2c, stats-ppo: one of them
+            stats(args.seeds, args.jobs, name.partition("-")[2] or None)
             continue
         times, results = {}, {}
         for jobs in (1, args.jobs):

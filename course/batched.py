@@ -108,7 +108,8 @@ class Seedwise:
 
 # --------------------------------------------------------------------------- the batched network
 
-def seed_networks(observation_space: gym.Space, action_space: gym.Space, config, seeds: Sequence[int]) -> list[nn.Module]:
+def seed_networks(observation_space: gym.Space, action_space: gym.Space, config,
+                  seeds: Sequence[int]) -> list[nn.Module]:
     """Each seed's actor-critic, initialised as the unbatched agents do (``torch.manual_seed(seed)``, then
     the network); the caller's global random state is left as it was."""
     nets = []
@@ -370,7 +371,8 @@ class BatchedReinforce(_BatchedAgent):
         # seed-major columns (T, S * N): course.reinforce.episode_batch lays them out worker by worker, so
         # seed k's batch is the k-th block of N * T steps, exactly its unbatched episode batch
         wide = Rollout(*(x.transpose(0, 1).reshape(T, n_seeds * N, *x.shape[3:]) for x in rollout))
-        batch = type(episode_batch(wide))(*(x.reshape(n_seeds, N * T, *x.shape[1:]) for x in episode_batch(wide)))
+        flat = episode_batch(wide)  # (S * N * T, ...)
+        batch = type(flat)(*(x.reshape(n_seeds, N * T, *x.shape[1:]) for x in flat))  # (S, B = N * T, ...)
         returns = self.reward_to_go(batch.rewards, batch.terminated, batch.truncated, batch.next_values, c.gamma)
         values = self.net.value(batch.obs)  # (S, B), with gradient into the critics
         weights = self.advantages(returns, values) if c.baseline else returns
@@ -518,7 +520,8 @@ def train_a2c_seeds(env_id: str, seeds: Sequence[int], *, advantages: Callable, 
     """``[train_a2c(env_id, ..., seed=s) for s in seeds]`` (course.onpolicy), the seeds batched."""
     agent = BatchedA2C(_spaces(env_id, env_kwargs), config, seeds, advantages=advantages, loss=loss,
                        normalize=normalize if config.normalize_advantages else None)
-    return run_seeds_batched(env_id, agent, n_envs=config.n_envs, n_steps=config.n_steps, total_steps=config.total_steps,
+    return run_seeds_batched(env_id, agent, n_envs=config.n_envs, n_steps=config.n_steps,
+                             total_steps=config.total_steps,
                              schedule=_schedule(config), stagger_steps=config.stagger, show_progress=show_progress,
                              desc=desc, env_kwargs=env_kwargs)
 
@@ -529,7 +532,8 @@ def train_ppo_seeds(env_id: str, seeds: Sequence[int], *, ratio: Callable, surro
     """``[train_ppo(env_id, ..., seed=s) for s in seeds]`` (course.ppo), the seeds batched."""
     agent = BatchedPPO(_spaces(env_id, env_kwargs), config, seeds, ratio=ratio, surrogate=surrogate,
                        diagnostics=diagnostics, advantages=advantages)
-    return run_seeds_batched(env_id, agent, n_envs=config.n_envs, n_steps=config.n_steps, total_steps=config.total_steps,
+    return run_seeds_batched(env_id, agent, n_envs=config.n_envs, n_steps=config.n_steps,
+                             total_steps=config.total_steps,
                              schedule=_schedule(config), stagger_steps=config.stagger, show_progress=show_progress,
                              desc=desc, env_kwargs=env_kwargs)
 
@@ -541,5 +545,6 @@ def train_reinforce_seeds(env_id: str, seeds: Sequence[int], *, reward_to_go: Ca
     """``[train_reinforce(env_id, ..., seed=s) for s in seeds]`` (course.reinforce), the seeds batched."""
     agent = BatchedReinforce(_spaces(env_id, env_kwargs), config, seeds, reward_to_go=reward_to_go, loss=loss,
                              advantages=advantages)
-    return run_seeds_batched(env_id, agent, n_envs=config.n_envs, n_steps=config.n_steps, total_steps=config.total_steps,
+    return run_seeds_batched(env_id, agent, n_envs=config.n_envs, n_steps=config.n_steps,
+                             total_steps=config.total_steps,
                              schedule=_schedule(config), show_progress=show_progress, desc=desc, env_kwargs=env_kwargs)
