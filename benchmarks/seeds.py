@@ -38,8 +38,8 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from course.a2c import A2C_LOOP, A2CAgent, A2CConfig, train_a2c  # noqa: E402
-from course.batched import (BatchedA2C, BatchedActorCritic, BatchedPPO, seed_networks, train_a2c_seeds,  # noqa: E402
-                            train_ppo_seeds)
+from course.batched import BatchedA2C, BatchedPPO, train_a2c_seeds, train_ppo_seeds  # noqa: E402
+from course.batched_network import BatchedActorCritic, seed_networks  # noqa: E402
 from course.dqn import DQN_LOOP, train_dqn  # noqa: E402
 from course.envs import spaces  # noqa: E402
 from course.ppo import PPO_LOOP, PPOAgent, PPOConfig, train_ppo  # noqa: E402
@@ -124,7 +124,7 @@ def network(repeats: int = 200) -> None:
 
     obs_space, act_space = spaces("CartPole-v1")
     print(f"network: forward + backward of actor and critic, minibatch 256, CPU ms per call ({load()})")
-    for S in (2, 4, 8, 16):  # S = 1 runs nn.Linear's own kernel in course.batched
+    for S in (2, 4, 8, 16):  # S = 1 runs nn.Linear's own kernel in course.batched_network
         nets = seed_networks(obs_space, act_space, PPOConfig(), range(S))
         batched = BatchedActorCritic(nets)
         template = nets[0]
@@ -210,7 +210,8 @@ def notebook_experiments(name: str, scale: float, jobs: int) -> None:
     if name == "nb09":
         n_updates, T = max(1, round(300 * scale)), A2C_LOOP.n_steps
         settings = {"16 workers": replace(A2C_LOOP, n_envs=16, total_steps=n_updates * 16 * T, eval_every=10 ** 9),
-                    "1 worker, same updates": replace(A2C_LOOP, n_envs=1, total_steps=n_updates * T, eval_every=10 ** 9),
+                    "1 worker, same updates": replace(A2C_LOOP, n_envs=1, total_steps=n_updates * T,
+                                                      eval_every=10 ** 9),
                     "1 worker, same interactions": replace(A2C_LOOP, n_envs=1, total_steps=n_updates * 16 * T,
                                                            eval_every=10 ** 9)}
         n_seeds, one, batch = 20, a2c_one, a2c_seeds

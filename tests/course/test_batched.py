@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from course.batched import (BatchedActorCritic, Seedwise, clip_grad_norm_per_seed, seed_networks, train_a2c_seeds,
-                            train_ppo_seeds, train_reinforce_seeds)
+from course.batched import Seedwise, train_a2c_seeds, train_ppo_seeds, train_reinforce_seeds
+from course.batched_network import BatchedActorCritic, clip_grad_norm_per_seed, seed_networks
 from course.a2c import A2CConfig, train_a2c
 from course.envs import spaces
 from course.ppo import PPOConfig, train_ppo
