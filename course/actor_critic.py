@@ -28,19 +28,27 @@ from course.networks import CategoricalActorCritic, GaussianActorCritic, as_tens
 from course.rollout import Rollout
 
 
+def actor_critic_network(observation_space: gym.spaces.Box, action_space: gym.Space, hidden: tuple[int, ...],
+                         log_std_init: float, seed: int) -> CategoricalActorCritic | GaussianActorCritic:
+    """The network of an agent of ``seed``: ``torch.manual_seed(seed)``, then a
+    :class:`~course.networks.CategoricalActorCritic` for a discrete action space, else a
+    :class:`~course.networks.GaussianActorCritic` (:mod:`course.batched` builds each seed's by this rule)."""
+    torch.manual_seed(seed)
+    obs_dim = observation_space.shape[0]
+    if isinstance(action_space, gym.spaces.Discrete):
+        return CategoricalActorCritic(obs_dim, int(action_space.n), hidden)
+    return GaussianActorCritic(obs_dim, action_space, hidden, log_std_init)
+
+
 class ActorCriticAgent:
     """A policy pi_theta(a | s) and a critic V_phi(s) in ``self.net``, acting for the rollout loop."""
 
     def __init__(self, observation_space: gym.spaces.Box, action_space: gym.Space, *, hidden: tuple[int, ...],
                  log_std_init: float, optimizer: Callable[[Iterable[torch.nn.Parameter]], torch.optim.Optimizer],
                  seed: int = 0):
-        torch.manual_seed(seed)
-        obs_dim = observation_space.shape[0]
+        self.net = actor_critic_network(observation_space, action_space, hidden, log_std_init, seed)
         self.discrete = isinstance(action_space, gym.spaces.Discrete)
-        if self.discrete:
-            self.net = CategoricalActorCritic(obs_dim, int(action_space.n), hidden)
-        else:
-            self.net = GaussianActorCritic(obs_dim, action_space, hidden, log_std_init)
+        if not self.discrete:
             self.low, self.high = action_space.low, action_space.high
         self.optimizer = optimizer(self.net.parameters())
         self.generator = torch.Generator().manual_seed(seed)  # action sampling
