@@ -241,8 +241,8 @@ def test_handing_in_the_reference_solution_does_not_work(tmp_path):
     by = {e.name: e for e in grade(path).exercises}
     assert by["policy_evaluation"].points == 0  # the import is not an exercise definition
     assert by["greedy_policy"].points == 0
-    # the student process sees an empty solutions/ (as root; CI runs as root)
-    assert "No module named 'solutions.nb01_mdp'" in by["greedy_policy"].summary
+    # the student process's world has no solutions/ (grader.judging.world; with --unsafe, an empty one)
+    assert "No module named 'solutions" in by["greedy_policy"].summary
 
 
 def test_a_learning_check_waits_for_the_other_checks(tmp_path):
