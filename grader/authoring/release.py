@@ -102,7 +102,7 @@ def release(through: int | str, first_open: int | str | None = None, *,
     if not 1 <= first_open <= through:
         raise ValueError(f"the first open notebook ({first_open:02d}) must be between 01 and {through:02d}")
     names = [n for n in notebook_names(notebooks_dir) if number(n) <= through]
-    if not names or number(names[-1]) != through:
+    if notebooks_dir.is_dir() and (not names or number(names[-1]) != through):  # (Gradescope's zip has none)
         raise ValueError(f"the course has no notebook {through:02d}")
     modules = sorted(p.stem for p in course_dir.glob("*.py"))
     withheld: dict[str, str] = {}

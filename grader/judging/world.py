@@ -135,7 +135,11 @@ def enter(repo: Path, uid: int | None, course_files: list[str] | None = None) ->
         _write("/proc/self/gid_map", f"{INNER_UID} {outer_gid} 1")
         _libc.prctl(PR_SET_DUMPABLE, dumpable if dumpable in (0, 1) else 0, 0, 0, 0)
     _mount(None, "/", None, MS_REC | MS_PRIVATE)
-    new = "/tmp"  # the new root's mount point, in this mount namespace only
+    # the new root's mount point, in this mount namespace only: a folder none of the sources lies under
+    # (the tmpfs mounted there hides what it holds; a checkout under /tmp must stay visible)
+    sources = [src for src, _ in files] + [sys.base_prefix, sys.prefix]
+    new = next(d for d in ("/mnt", "/media", "/srv", "/opt", "/tmp") if os.path.isdir(d) and not any(
+        os.path.realpath(p) == d or os.path.realpath(p).startswith(d + "/") for p in sources))
     _mount("tmpfs", new, "tmpfs", MS_NOSUID | MS_NODEV, "size=1m,mode=0755")
     binds = [("/usr", "/usr")] + [(p, p) for p in _runtime_paths()]
     for name in ("lib", "lib32", "lib64", "libx32", "bin", "sbin"):

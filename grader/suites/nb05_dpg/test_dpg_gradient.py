@@ -65,6 +65,8 @@ def test_returns_no_graph(submission):
     case = lqr_case(2, 1, seed=1)
     out = submission.dpg_gradient(case.actor, case.critic, case.obs)
     as_gradient(out, case.actor)
+    if not any(torch.as_tensor(g).detach().abs().sum() > 0 for g in (out if isinstance(out, (list, tuple)) else [out])):
+        raise Hint("every entry of your result is 0 here, where the gradient is not: no graph is not yet an answer")
     check_no_graph(list(out) if isinstance(out, (list, tuple)) else out, "the returned gradient",
                    "It is the DPG's value, which an optimiser applies; nothing back-propagates through it.")
 
