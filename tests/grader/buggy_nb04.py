@@ -170,9 +170,9 @@ CORRECT = [
         """),
     ("normalized_advantages", """
         def normalized_advantages(returns, baseline, eps=1e-8):
-            with torch.no_grad():
-                a = returns - baseline
-                return (a - a.mean()) / (a.std(unbiased=False) + eps)
+            adv = (returns - baseline).detach()
+            std, mean = torch.std_mean(adv, correction=0)  # the population std is fine too
+            return (adv - mean) / (std + eps)
         """),
 ]
 
