@@ -257,13 +257,30 @@ def stats(n_seeds: int, jobs: int, only: str | None = None) -> None:
         unbatched = run_seeds(lambda s: one(s, config), range(n_seeds), jobs=jobs, show_progress=False)
         batched = batch(list(range(n_seeds)), config)
         print(f"  {name}, {total_steps} steps:")
+        summary = {}
         for label, rs in (("unbatched", unbatched), ("batched", batched)):
             final = np.array([r.eval_returns[-1] for r in rs])
             train = np.array([r.returns_on_grid(late).mean() for r in rs])
             for what, v in (("final evaluation return", final), ("training return, last third", train)):
+                summary.setdefault(what, []).append(v)
                 q10, q25, q50, q75, q90 = np.percentile(v, [10, 25, 50, 75, 90])
                 print(f"    {label:9s} {what:28s} median {q50:6.1f}, IQR [{q25:6.1f}, {q75:6.1f}], "
                       f"10-90% [{q10:6.1f}, {q90:6.1f}], per seed {np.round(v).astype(int).tolist()}")
+        for what, (a, b) in summary.items():
+            gap, se, p = median_gap(a, b)
+            print(f"    {what}: unbatched minus batched medians {gap:+.1f}, its standard error {se:.1f}, "
+                  f"permutation p = {p:.2f} (the same distribution: p well above 0.05, the gap within 2 SE)")
+
+
+def median_gap(a: np.ndarray, b: np.ndarray, permutations: int = 20_000) -> tuple[float, float, float]:
+    """median(a) - median(b); its standard error from the seeds' spread (each median's 1.25 std / sqrt(n));
+    and the two-sided permutation p-value of that gap (the seeds' labels shuffled)."""
+    gap = float(np.median(a) - np.median(b))
+    se = float(np.hypot(1.25 * a.std(ddof=1) / np.sqrt(len(a)), 1.25 * b.std(ddof=1) / np.sqrt(len(b))))
+    pooled, rng = np.concatenate([a, b]), np.random.default_rng(0)
+    shuffled = np.stack([rng.permutation(pooled) for _ in range(permutations)])
+    gaps = np.median(shuffled[:, :len(a)], axis=1) - np.median(shuffled[:, len(a):], axis=1)
+    return gap, se, float(np.mean(np.abs(gaps) >= abs(gap)))
 
 
 def main() -> None:
