@@ -80,9 +80,9 @@ class SquashedGaussianActor(nn.Module):
 
 @dataclass(frozen=True)
 class SACConfig:
-    """SAC's hyper-parameters, sized for a CPU (Pendulum in a minute); sources per field."""
+    """SAC's hyper-parameters, sized for a CPU; sources per field."""
 
-    hidden: tuple[int, ...] = (64, 64)  # SB3/RL-Zoo use 256 x 256; 64 x 64 solves Pendulum at ~1/3 the cost
+    hidden: tuple[int, ...] = (64, 64)  # SB3 (and RL-Zoo's Pendulum) 256 x 256: ~15x the multiply-adds (notebook 08)
     actor_lr: float = 1e-3  # RL-Zoo's Pendulum-v1 SAC (learning_rate 1e-3); the paper's 3e-4 suits MuJoCo
     critic_lr: float = 1e-3  # as actor_lr
     alpha_lr: float = 1e-3  # as actor_lr (SB3 uses one learning rate for all three)
