@@ -25,27 +25,26 @@ class TableQ(nn.Module):
 
 
 class Recording(nn.Module):
-    """A Q-network that keeps every (B, A) output it returns, so that a check can read the
-    loss's gradient with respect to each Q(s_i, a) entry (``outputs[k].grad`` after backward)."""
+    """A Q-network that adds a zero (B, A) parameter ``shift`` to every output of that shape, so that
+    the loss's gradient with respect to each Q(s_i, a) entry is the gradient of a parameter: the
+    gradient the student's loss sends to ``shift`` is verified like any other (see
+    :mod:`grader.judging.evidence`), where a list of outputs kept in the student's process would be
+    its word alone."""
 
-    def __init__(self, inner: nn.Module):
+    def __init__(self, inner: nn.Module, shape: tuple[int, int]):
         super().__init__()
         self.inner = inner
-        self.outputs: list[torch.Tensor] = []
+        self.shift = nn.Parameter(torch.zeros(shape))
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         out = self.inner(obs)
-        if out.requires_grad:
-            out.retain_grad()
-        self.outputs.append(out)
-        return out
+        return out + self.shift if out.shape == self.shift.shape else out
 
     def output_grad(self) -> torch.Tensor:
         """d loss / d Q(s_i, a), (B, A), summed over every call (after ``backward``)."""
-        grads = [o.grad for o in self.outputs if o.grad is not None]
-        if not grads:
+        if self.shift.grad is None:
             raise Hint("no gradient reached q_net(batch.obs): call q_net on batch.obs, outside torch.no_grad()")
-        return sum(grads)
+        return self.shift.grad
 
 
 class Scaled(nn.Module):

@@ -30,6 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from grader.judging import wire
+from grader.judging.protocol import EvidenceError
 from grader.judging.wire import torch_if_loaded
 
 IN_PLACE = ("v", "rg", "gf", "grad")  # the keys above that mean the object itself was changed in place
@@ -100,11 +101,6 @@ def changes(dec, enc, snap: dict, calls: dict) -> dict:
                 st["params"] = replaced
             if o.training != training:
                 st["training"] = o.training
-            if type(o).__module__ == "grader.testnets":  # probes such as Recording keep lists of outputs
-                lists = {k: enc.value(v) for k, v in vars(o).items()
-                         if not k.startswith("_") and isinstance(v, (list, dict)) and v}
-                if lists:
-                    st["lists"] = lists
             if r in calls:
                 st["calls"] = [{"args": enc.value(list(a)), "kwargs": enc.value(dict(kw)), "out": enc.value(y)}
                                for a, kw, y in calls[r][:1000]]
@@ -135,8 +131,9 @@ def mutated_arguments(answer: dict, owner: dict, rng_states: dict) -> set:
     return out
 
 
-def apply(obj, st: dict, dec: wire.AnswerDecoder, enc: wire.Encoder) -> None:
-    """Put what the student's call did to an argument into the judge's own object."""
+def apply(obj, st: dict, dec: wire.AnswerDecoder, enc: wire.Encoder, calls: list | None = None) -> None:
+    """Put what the student's call did to an argument into the judge's own object; ``calls``: a
+    watched module's calls, as :func:`verified_calls` returned them (replayed into its hooks)."""
     torch = torch_if_loaded()
     if isinstance(obj, np.ndarray):
         if "v" in st:
@@ -153,7 +150,7 @@ def apply(obj, st: dict, dec: wire.AnswerDecoder, enc: wire.Encoder) -> None:
     elif isinstance(obj, torch.Generator):
         obj.set_state(dec.tensor(st["v"]).to(torch.uint8))
     elif isinstance(obj, torch.nn.Module):
-        _apply_module(obj, st, dec, enc)
+        _apply_module(obj, st, dec, enc, calls)
     else:
         for k, change in (st.get("attrs") or {}).items():
             if k in vars(obj) and isinstance(change, dict) and "new" in change:
@@ -187,7 +184,8 @@ def _apply_tensor(obj: torch.Tensor, st: dict, dec: wire.AnswerDecoder) -> None:
                 obj.grad = grad
 
 
-def _apply_module(m: torch.nn.Module, st: dict, dec: wire.AnswerDecoder, enc: wire.Encoder) -> None:
+def _apply_module(m: torch.nn.Module, st: dict, dec: wire.AnswerDecoder, enc: wire.Encoder,
+                  calls: list | None) -> None:
     torch = torch_if_loaded()
     params = st.get("params") or {}
     for name, change in params.items():
@@ -205,13 +203,7 @@ def _apply_module(m: torch.nn.Module, st: dict, dec: wire.AnswerDecoder, enc: wi
                 m._parameters[name] = p
     if isinstance(st.get("training"), bool):
         m.training = st["training"]
-    for k, node in (st.get("lists") or {}).items():
-        if isinstance(vars(m).get(k), (list, dict)):
-            object.__setattr__(m, k, dec.value(node))
-    for call in st.get("calls") or []:
-        args = tuple(dec.value(call["args"]))
-        kwargs = dec.value(call["kwargs"])
-        out = dec.value(call["out"])
+    for args, kwargs, out in calls or ():
         for hid, hook in list(m._forward_pre_hooks.items()):
             if m._forward_pre_hooks_with_kwargs.get(hid):
                 hook(m, args, kwargs)
@@ -222,3 +214,68 @@ def _apply_module(m: torch.nn.Module, st: dict, dec: wire.AnswerDecoder, enc: wi
                 hook(m, args, kwargs, out)
             else:
                 hook(m, args, out)
+
+
+def verified_calls(m: torch.nn.Module, st: dict, dec: wire.AnswerDecoder) -> list:
+    """A watched module's logged calls, ``[(args, kwargs, out)]``, each checked before the call's
+    other effects are applied: the judge calls its own module (the same class and parameters, as
+    the student's function found them) on the logged inputs, without its hooks, and the logged
+    output must be what it computes. Every call the student process logged is checked (its side
+    sends at most the first 1000, one forward pass of the judge's each); a mismatch raises
+    :class:`~grader.judging.protocol.EvidenceError`."""
+    torch = torch_if_loaded()
+    out = []
+    for call in st.get("calls") or []:
+        if not isinstance(call, dict):
+            raise wire.WireError("bad call log")
+        args, kwargs, logged = dec.value(call.get("args")), dec.value(call.get("kwargs")), dec.value(call.get("out"))
+        if not isinstance(args, list) or not isinstance(kwargs, dict):
+            raise wire.WireError("bad call log")
+        if not _same_output(_forward_without_hooks(m, args, kwargs), logged):
+            raise EvidenceError(f"the recorded calls of {type(m).__name__} do not match what it computes on the "
+                                "recorded inputs: a call log is checked against the module itself")
+        out.append((tuple(args), kwargs, logged))
+    return out
+
+
+_HOOKS = ("_forward_pre_hooks", "_forward_hooks", "_backward_hooks", "_backward_pre_hooks")
+
+
+def _forward_without_hooks(m, args, kwargs):
+    torch = torch_if_loaded()
+    saved = [(getattr(sub, name), dict(getattr(sub, name))) for sub in m.modules() for name in _HOOKS]
+    for table, _ in saved:
+        table.clear()
+    try:
+        with torch.no_grad():
+            return m(*args, **kwargs)
+    except Exception:  # noqa: BLE001 -- inputs the module cannot take were never its call
+        return _NOT_COMPUTED
+    finally:
+        for table, items in saved:
+            table.update(items)
+
+
+_NOT_COMPUTED = object()
+OUTPUT_RTOL, OUTPUT_ATOL = 1e-5, 1e-6  # the same code on the same inputs: only the order of a sum may differ
+
+
+def _same_output(mine, logged) -> bool:
+    torch = torch_if_loaded()
+    if isinstance(mine, torch.Tensor):
+        if not isinstance(logged, torch.Tensor) or mine.shape != logged.shape or mine.dtype != logged.dtype:
+            return False
+        if not mine.dtype.is_floating_point:
+            return torch.equal(mine, logged)
+        a, b = mine.detach().double(), logged.detach().double()
+        scale = float(a.abs().max()) if a.numel() else 0.0
+        return bool(torch.allclose(a, b, rtol=OUTPUT_RTOL, atol=OUTPUT_ATOL * (1 + scale), equal_nan=True))
+    if isinstance(mine, (tuple, list)):
+        return isinstance(logged, (tuple, list)) and len(mine) == len(logged) and \
+            all(_same_output(x, y) for x, y in zip(mine, logged))
+    if mine is _NOT_COMPUTED or isinstance(mine, (torch.nn.Module, np.ndarray)):
+        return False
+    try:
+        return bool(mine == logged)
+    except Exception:  # noqa: BLE001
+        return False

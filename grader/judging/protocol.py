@@ -86,6 +86,11 @@ class StudentError(Exception):
         self.line = line
 
 
+class EvidenceError(StudentError):
+    """What the student process reported about a call (a gradient, a watched module's calls) is not
+    what the judge observes when it checks it: the check that made the call fails with this text."""
+
+
 @dataclass(frozen=True)
 class Job:
     """What the grader asks of one judge: run ``checks`` of ``exercise`` on ``source``."""

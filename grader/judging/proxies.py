@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from grader.judging.protocol import StudentError
+from grader.judging import evidence
+from grader.judging.protocol import EvidenceError, StudentError
 from grader.judging.studentproc import StudentProcess
 from grader.judging.wire import torch_if_loaded
 
@@ -68,6 +69,21 @@ class RemoteFunction:
         finally:
             self.functions._note_changes(getattr(self.student, "mutated", set()))
             self.student.mutated = set()
+        probes = evidence.plan(arg_tuples, kwarg_dicts, out, self.functions._evidence)
+        if probes:  # the reported gradients, against the function's own values nearby: one more round trip
+            try:
+                results = self.student.call(self.name, [c for p in probes for c in p.calls],
+                                            wall_s=self.functions._wall_s(), cached=False)
+                evidence.judge(probes, results, self.name)
+            except NotImplementedError:
+                raise
+            except StudentError as err:
+                log.append(f"{call} returned a loss whose gradient could not be confirmed: {err}")
+                raise EvidenceError(str(err) if isinstance(err, EvidenceError) else
+                                    f"your {self.name} raised on inputs within {probes[0].step:.2g} of the check's "
+                                    f"(while the grader confirmed the gradient of its loss): {err}") from None
+            finally:
+                self.student.mutated = set()
         log.append(f"{call} returned {show(out[-1])}")
         return out
 
@@ -89,6 +105,7 @@ class Functions:
         self._parameters = tuple(parameters)
         self._may_modify = set(may_modify)
         self._changed: set[str] = set()
+        self._evidence: dict = {}  # how many of this check's calls returned a loss (grader.judging.evidence)
 
     def _note_changes(self, where: set) -> None:
         for w in where:

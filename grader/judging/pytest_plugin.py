@@ -99,6 +99,7 @@ class GraderPlugin:
     def pytest_runtest_call(self, item: pytest.Item):
         if self._judging:
             self.functions.forbidden_changes()  # what earlier checks did is not this check's
+            getattr(self.functions, "_evidence", {}).clear()  # nor its count of losses verified
         if self.student is None:  # the student's own kernel: interruptible as usual
             return (yield)
         budget = spec_of(item).timeout * (time_scale() if self.scale is None else self.scale)

@@ -28,7 +28,7 @@ from grader.authoring.release import number, release
 from grader.judging import effects, spawn, wire, world
 from grader.judging.printed import Printed, drain
 from grader.judging.wire import torch_if_loaded
-from grader.judging.protocol import DETAIL_CHARS, STARTUP_CPU_S, STARTUP_S, CheckTimeout, StudentError
+from grader.judging.protocol import DETAIL_CHARS, STARTUP_CPU_S, STARTUP_S, CheckTimeout, EvidenceError, StudentError
 from grader.judging.reaper import cpu_of_the_rest, cpu_seconds, kill_tree, uid_for_judge
 from grader.judging.protocol import Event
 
@@ -241,11 +241,13 @@ class StudentProcess:
 
         return wire.read_frame(self.ans, wait)
 
-    def call(self, name: str, calls: list[tuple[tuple, dict]], wall_s: float) -> list:
+    def call(self, name: str, calls: list[tuple[tuple, dict]], wall_s: float, cached: bool = True) -> list:
         """Call the student's ``name`` once per ``(args, kwargs)``, in order, in one round trip; the
-        answers. The student's first exception is raised (the later calls are not made)."""
+        answers. The student's first exception is raised (the later calls are not made). ``cached``:
+        whether the modules may be remembered (:class:`grader.judging.wire.ModuleCache`); not the
+        judge's throw-away copies."""
         self.ensure()
-        enc = wire.Encoder(self.cache)
+        enc = wire.Encoder(self.cache if cached else None)
         owner: dict[int, object] = {}  # reference number -> the argument (position or name) it came in with
         encoded = []
         for a, k in calls:
@@ -325,9 +327,14 @@ def _judge_answer(answer: dict, payload: bytes, enc: wire.Encoder, n_calls: int)
     if not isinstance(states, dict):
         raise wire.WireError("bad state")
     for key, st in states.items():
-        if not (key.isdigit() and int(key) < len(enc.refs)) or not isinstance(st, dict):
+        if not (isinstance(key, str) and key.isdigit() and int(key) < len(enc.refs)) or not isinstance(st, dict):
             raise wire.WireError("bad state")
-        effects.apply(enc.refs[int(key)], st, dec, enc)
+    torch = torch_if_loaded()
+    calls = {key: effects.verified_calls(enc.refs[int(key)], st, dec) for key, st in states.items()
+             if st.get("calls") and isinstance(enc.refs[int(key)], torch.nn.Module)}  # all, before any state is applied
+    for key, st in states.items():
+        effects.apply(enc.refs[int(key)], st, dec, enc, calls.get(key))
+    written = {int(key) for key, st in states.items() if st.get("grad") is not None}  # a .grad the function filled
     if answer.get("ok") is not True:
         err = answer.get("error") if isinstance(answer.get("error"), dict) else {}
         kind = str(err.get("type", "Error"))[:80]
@@ -339,11 +346,15 @@ def _judge_answer(answer: dict, payload: bytes, enc: wire.Encoder, n_calls: int)
     values = answer.get("values")
     if not isinstance(values, list) or len(values) != n_calls:
         raise wire.WireError("not one answer per call")
-    return [_rebuild(v, dec, enc) for v in values]
+    return [_rebuild(v, dec, enc, written) for v in values]
 
 
-def _rebuild(node, dec: wire.AnswerDecoder, enc: wire.Encoder):
-    """The returned value; a scalar loss with gradients becomes a tensor wired to the judge's leaves."""
+def _rebuild(node, dec: wire.AnswerDecoder, enc: wire.Encoder, written: set = frozenset()):
+    """The returned value; a scalar loss with gradients becomes a tensor wired to the judge's leaves,
+    which keeps the reported gradients as ``_judge_vjp`` ([(leaf, gradient)]) for
+    :mod:`grader.judging.evidence` to verify. A loss whose function also filled the ``.grad`` of one of
+    those leaves is refused: the judge's ``backward()`` would add the reported gradient to that
+    ``.grad``, which the judge cannot check."""
     torch = torch_if_loaded()
     if isinstance(node, dict) and node.get("t") == "tensor" and "vjp" in node:
         value = dec.value({k: v for k, v in node.items() if k != "vjp"})
@@ -351,20 +362,27 @@ def _rebuild(node, dec: wire.AnswerDecoder, enc: wire.Encoder):
         if not isinstance(vjp, dict) or value.ndim != 0 or not value.dtype.is_floating_point:
             raise wire.WireError("bad gradient")
         out = value.detach()
+        reported = []
         for key, g in vjp.items():
-            if not (key.isdigit() and int(key) < len(enc.refs)):
+            if not (isinstance(key, str) and key.isdigit() and int(key) < len(enc.refs)):
                 raise wire.WireError("bad gradient reference")
             leaf = enc.refs[int(key)]
             grad = dec.tensor(g)
-            if not isinstance(leaf, torch.Tensor) or grad.shape != leaf.shape or not leaf.requires_grad:
+            if not isinstance(leaf, torch.Tensor) or grad.shape != leaf.shape or not leaf.requires_grad or \
+                    not grad.dtype.is_floating_point:
                 raise wire.WireError("bad gradient")
+            if int(key) in written:
+                raise EvidenceError("your function filled the .grad of an argument and returned a loss through it: "
+                                    "return the loss only (no backward() inside the function; the grader calls it)")
             term = (leaf * grad.to(leaf.dtype)).sum().to(out.dtype)
             out = out + (term - term.detach())
+            reported.append((leaf, grad))
         if not out.requires_grad:
             out = out.clone().requires_grad_(True)
+        out._judge_vjp = reported
         return out
     if isinstance(node, dict) and node.get("t") in ("tuple", "list") and isinstance(node.get("items"), list) and \
             any(isinstance(n, dict) and "vjp" in n for n in node["items"]):
-        items = [_rebuild(n, dec, enc) for n in node["items"]]
+        items = [_rebuild(n, dec, enc, written) for n in node["items"]]
         return items if node["t"] == "list" else tuple(items)
     return dec.value(node)

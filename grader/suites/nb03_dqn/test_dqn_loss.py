@@ -70,7 +70,7 @@ def test_scalar_and_gradient_reaches_q_net(submission):
 def test_uses_value_of_action_taken(submission):
     for i in range(3):
         q_net, batch, y = _cartpole_case(i, shift=0.5)
-        recorder = Recording(q_net)
+        recorder = Recording(q_net, (len(batch.action), 2))
         _loss(submission, recorder, batch, y).backward()
         touched = recorder.output_grad() != 0  # (B, A)
         taken = torch.zeros_like(touched)
@@ -94,7 +94,7 @@ def test_uses_value_of_action_taken(submission):
 def test_huber_not_mse(submission):
     for i in range(3):
         q_net, batch, y = _cartpole_case(i, shift=6.0, greedy=True)  # errors on both sides of the bend
-        recorder = Recording(q_net)
+        recorder = Recording(q_net, (len(batch.action), 2))
         _loss(submission, recorder, batch, y).backward()
         rows = torch.arange(len(batch.action))
         g = recorder.output_grad()[rows, batch.action]  # d loss / d Q(s_i, a_i), (B,)

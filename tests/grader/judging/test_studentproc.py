@@ -6,6 +6,7 @@ These tests start student processes directly (no judge, no pytest around them)."
 from __future__ import annotations
 
 import inspect
+import math
 import textwrap
 from dataclasses import replace
 
@@ -24,12 +25,14 @@ from grader.judging.studentproc import StudentProcess
 from solutions import nb03_dqn, nb06_ddpg, nb07_td3
 
 
-def _remote(source: str, name: str, imports=("import numpy as np", "import torch"), cpu_s: float = 30):
+def _remote(source: str, name: str, imports=("import numpy as np", "import torch"), cpu_s: float = 30,
+            wall_s: float | None = None):
     student = StudentProcess(name, textwrap.dedent(source), list(imports), memory_mb=3072, cpu_s=cpu_s)
     event = student.start()
     assert event["event"] == "loaded", event
     student.begin_check(cpu_s)
-    return student, getattr(Functions(student, lambda: 10 * cpu_s), name)
+    wall = 10 * cpu_s if wall_s is None else wall_s
+    return student, getattr(Functions(student, lambda: wall), name)
 
 
 @pytest.fixture
@@ -151,7 +154,7 @@ def test_cpu_budget_ends_a_busy_loop(remote):
         def f(x):
             while True:
                 pass
-        """, "f", cpu_s=1)
+        """, "f", cpu_s=1, wall_s=math.inf)  # no wall-clock backstop: the CPU budget alone ends it, however loaded the machine
     with pytest.raises(CheckTimeout, match="more than 1 s of CPU time"):
         fn(1)
 
