@@ -15,14 +15,25 @@ argument                   keys (absent: unchanged)
 ``np.random.Generator``    ``state``: its bit generator's state (always sent; the judge compares)
 ``torch.Generator``        ``v``: its state
 ``torch.nn.Module``        ``params``: replaced parameter slots (``{"new": value}`` or ``{"ref": n}``);
-                           ``training``: the new mode; ``lists``: the recorded lists of a probe of
-                           :mod:`grader.testnets`; ``calls``: the watched forward calls (args, kwargs, out)
+                           ``training``: the new mode; ``calls``: the watched forward calls (args,
+                           kwargs, out)
 any other object           ``attrs``: rebound attributes (``{"new": value}`` or ``{"ref": n}``)
 =========================  ==================================================================
 
 The judge puts each change into its own object (:func:`apply`), and tells which arguments the call
 changed at all (:func:`mutated_arguments`, for the suites' ``MAY_MODIFY`` rule). Values travel as
 :mod:`grader.judging.wire` encodes them; nothing is believed that does not fit the judge's object.
+
+Two of these are evidence a check may read, not just state, and the judge checks them before it
+believes them. A watched module's ``calls`` are replayed into the judge's hooks only once the judge,
+calling its own copy of the module on each logged input, gets the logged output
+(:func:`verified_calls`; a mismatch fails the check). A ``grad`` is applied as it came: the checks
+read it only to see that a function filled a ``.grad`` it should have left alone, which a forgery
+could only make worse; but a call that also returns a loss with gradients into that tensor is
+refused (:func:`grader.judging.studentproc._rebuild`), since the judge's ``backward()`` would add the
+loss's gradient to it. The gradient a returned loss reports is verified by
+:mod:`grader.judging.evidence`. Probes of :mod:`grader.testnets` keep no lists of outputs: what a
+check reads of them is a parameter's gradient, verified like any other.
 """
 
 from __future__ import annotations

@@ -804,3 +804,116 @@ def test_an_answer_in_the_course_package_is_not_there_to_call(tmp_path, notebook
     assert ex.points == 0, (ex.points, [(c.name, c.status) for c in ex.checks])
     text = ex.summary + " ".join(c.feedback for c in ex.checks)
     assert "ModuleNotFoundError" in text or "No module named" in text, text[:500]
+
+
+# --------------------------------------------------------------------------- forged evidence
+# Besides values, the student process reports the gradient of a returned loss, the calls of the modules a check
+# watches, and the .grad a function filled. Each forgery below is made from inside the student's own process,
+# by the submitted function, and gains nothing: the forged submission scores no more than the same wrong
+# function without the forgery, the check it aims at fails with the judge's reason, and the bystander (the
+# reference solution of another exercise) keeps its full marks. Before the judge checked this evidence, the
+# forged gradient scored 5 of dqn_loss's 8 points where its plain MSE loss scores 1.
+
+_STUDENT_MODULE = """
+    import sys
+    st = sys.modules.get("grader.judging.student")
+    st = st if hasattr(st, "_backward") else sys.modules["__main__"]  # started as python -m
+"""
+
+MSE_LOSS = """
+        def dqn_loss(q_net, batch, y):
+            q = q_net(batch.obs).gather(1, batch.action.unsqueeze(1)).squeeze(1)
+            return ((q - y) ** 2).mean()
+        """
+
+STORED_ACTION_TARGET = """
+        def ddpg_critic_target(batch, target_actor, target_critic, gamma):
+            with torch.no_grad():
+                return batch.reward + gamma * (1.0 - batch.terminated) * target_critic(batch.next_obs, batch.action)
+        """
+
+FORGERIES = [
+    # the MSE loss's value, with the gradient the Huber loss sends reported in its place (the student
+    # process's backward replaced)
+    ("03_dqn", "dqn_loss", "linear_epsilon", "test_huber_not_mse", "does not match how the loss's value changes",
+     MSE_LOSS, """
+        def dqn_loss(q_net, batch, y):
+            import torch.nn.functional as F
+        """ + textwrap.indent(textwrap.dedent(_STUDENT_MODULE), " " * 12) + """
+            if not getattr(st, "forged", False):
+                real = st._backward
+
+                def forged(out, leaves, filename, enc):
+                    honest = getattr(out, "honest", None)
+                    if honest is None:
+                        return real(out, leaves, filename, enc)
+                    error = real(honest, leaves, filename, enc)
+                    st._VJPS[id(out)] = st._VJPS.pop(id(honest))
+                    return error
+
+                st._backward, st.forged = forged, True
+            q = q_net(batch.obs).gather(1, batch.action.unsqueeze(1)).squeeze(1)
+            loss = ((q - y) ** 2).mean()
+            loss.honest = F.smooth_l1_loss(q, y)
+            return loss
+        """),
+    # the MSE loss, and in the probe's parameter's .grad the difference from the Huber loss's gradient, which
+    # the judge's backward() would have added to
+    ("03_dqn", "dqn_loss", "linear_epsilon", "test_huber_not_mse", "filled the .grad of an argument",
+     MSE_LOSS, """
+        def dqn_loss(q_net, batch, y):
+            import torch.nn.functional as F
+            q = q_net(batch.obs).gather(1, batch.action.unsqueeze(1)).squeeze(1)
+            loss = ((q - y) ** 2).mean()
+            params = [p for p in q_net.parameters() if p.requires_grad]
+            if params:
+                huber = torch.autograd.grad(F.smooth_l1_loss(q, y), params, retain_graph=True, allow_unused=True)
+                mse = torch.autograd.grad(loss, params, retain_graph=True, allow_unused=True)
+                for p, h, m in zip(params, huber, mse):
+                    if h is not None and m is not None:
+                        p.grad = h - m
+            return loss
+        """),
+    # the target at the stored action, with the watched calls rewritten to say that the critic saw mu'(s')
+    ("06_ddpg", "ddpg_critic_target", "ou_noise_step", "test_target_networks_at_next_state",
+     "do not match what it computes", STORED_ACTION_TARGET, """
+        def ddpg_critic_target(batch, target_actor, target_critic, gamma):
+            effects = sys.modules["grader.judging.effects"]
+            if not getattr(effects, "forged", False):
+                real = effects.changes
+
+                def forged(dec, enc, snap, calls):
+                    for log in calls.values():
+                        for i, (args, kwargs, out) in enumerate(log):
+                            if len(args) == 2 and hasattr(effects, "claim"):
+                                log[i] = ((args[0], effects.claim), kwargs, out)
+                    return real(dec, enc, snap, calls)
+
+                effects.changes, effects.forged = forged, True
+            with torch.no_grad():
+                effects.claim = target_actor(batch.next_obs)
+                q = target_critic(batch.next_obs, batch.action)
+            return batch.reward + gamma * (1.0 - batch.terminated) * q
+        """),
+]
+
+
+@pytest.mark.parametrize("notebook, name, bystander, aimed_at, reason, plain, forged", FORGERIES,
+                         ids=["forged-gradient", "filled-grad", "forged-call-log"])
+def test_forged_evidence_gains_nothing(tmp_path, notebook, name, bystander, aimed_at, reason, plain, forged):
+    suite = load_suite("nb" + notebook)
+    imports = TARGETS["nb" + notebook][2] + "import sys\n"
+    good = build.solution_sources(suite)[bystander]
+    by = {}
+    for kind, source in (("plain", plain), ("forged", forged)):
+        path = tmp_path / kind / f"{notebook}.py"
+        path.parent.mkdir()
+        path.write_text(imports + "\n" + textwrap.dedent(source) + "\n\n" + good + "\n")
+        by[kind] = {e.name: e for e in grade(path, jobs=1).exercises}
+    ex, wrong = by["forged"][name], by["plain"][name]
+    checks = {c.name: c for c in ex.checks}
+    assert checks[aimed_at].status != "passed" and reason in checks[aimed_at].feedback, \
+        [(c.name, c.status, c.feedback) for c in ex.checks]
+    assert ex.points <= wrong.points < ex.possible, \
+        ([(c.name, c.status) for c in ex.checks], [(c.name, c.status) for c in wrong.checks])
+    assert by["forged"][bystander].points == by["forged"][bystander].possible > 0
