@@ -5,9 +5,17 @@ The student process computes the gradient of a returned scalar loss (``backward`
 (:func:`grader.judging.studentproc._rebuild`). That gradient is the student process's word, so
 before a check sees it the judge tests it by finite differences along a few directions ``d`` in
 the space of the loss's leaves (every floating-point tensor of the call's arguments that requires
-grad, module parameters included): it calls the student's function again on copies of the
-arguments moved to ``x + h d`` and ``x - h d``, all of them in one more round trip, and compares
-how the loss's value changed with what the reported gradient predicts.
+grad, module parameters included, to which the reported gradient is not zero): it calls the
+student's function again on copies of the arguments moved to ``x + h d`` and ``x - h d``, all of
+them in one more round trip, and compares how the loss's value changed with what the reported
+gradient predicts.
+
+A leaf whose reported gradient is zero is left where it is: the loss may depend on it through a
+stop-gradient (``weights.detach()``, a target, a temperature), where its value moves and its gradient
+is zero by design. So what the judge cannot see is a gradient forged to zero, which is the gradient
+of the same function with that input detached: an answer the function could have given honestly.
+For the same reason an input that reaches the loss both with and without a stop-gradient would be
+refused; no answer of this course's exercises does that.
 
 Kinks (ReLU, clamp, min and max, Huber's bend) make a central difference wrong where the point
 lies on one; so the test is the one a piecewise-smooth function passes wherever it is: the
@@ -175,10 +183,12 @@ def plan(arg_tuples, kwarg_dicts, outs, state: dict) -> list[_Probe]:
             for leaf, _g in loss._judge_vjp:
                 leaves.setdefault(id(leaf), leaf)
                 tensors.setdefault(id(leaf), leaf)
-        leaf_list = list(leaves.values())
+        reported = [{id(leaf): g for leaf, g in loss._judge_vjp} for _, loss in found]
+        # a leaf to which no loss sends a gradient is one the function may have detached (a stop-gradient:
+        # its value counts, its gradient is zero by design), so it is not moved
+        leaf_list = [t for t in leaves.values() if any(id(t) in r and bool((r[id(t)] != 0).any()) for r in reported)]
         entries = []
-        for path, loss in found:
-            grads = {id(leaf): g for leaf, g in loss._judge_vjp}
+        for (path, loss), grads in zip(found, reported):
             g = _flat([grads.get(id(t), torch.zeros(t.shape)) for t in leaf_list])
             entries.append((path, float(loss.detach().double()), g))
         probe = _Probe(i, leaf_list, _flat(leaf_list), entries)
