@@ -21,7 +21,12 @@ Kinks (ReLU, clamp, min and max, Huber's bend) make a central difference wrong w
 lies on one; so the test is the one a piecewise-smooth function passes wherever it is: the
 reported directional derivative ``<g, d>`` must lie between the two one-sided differences
 ``(L(x + h d) - L(x)) / h`` and ``(L(x) - L(x - h d)) / h`` (on a smooth stretch they differ only by
-the curvature, ``h d^T H d``), widened by the float32 rounding of the three values. A gradient off
+the curvature, ``h d^T H d``), widened by the float32 rounding of the three values. That holds wherever the function is smooth
+along ``d`` on each side, and at kinks of one kind (a clamp at its upper bounds, or at its lower
+ones: each one-sided slope is one of torch's choices); a point that lies exactly on kinks of both
+kinds at once (a clamp with one entry at each bound) can be refused, since torch's gradient there
+mixes the two sides. No check of this course's evaluates a loss at such a point (measured: the
+honest answers' largest excursion over the interval is 0.16 of the tolerance). A gradient off
 by ``delta`` moves ``<g, d>`` by ``<delta, d>`` outside that interval once ``h <delta, d>`` exceeds the
 curvature and the rounding; the first direction is the reported gradient itself, the second is
 random (drawn from the operating system's entropy, in the judge, after the student process was
