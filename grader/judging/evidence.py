@@ -35,8 +35,11 @@ what the prediction uses.
 
 Cost: two directions, so four more calls of the student's function for each verified loss. Every
 loss of a check's first :data:`ALWAYS` loss-returning calls is verified, and each later one with
-probability :data:`LATER`, so that a learning check's thousands of updates are sampled (a function
-that forges the gradient of many updates is caught with near certainty) rather than repeated.
+probability :data:`LATER`, along one direction (the sum of the two), so that a learning check's
+hundreds or thousands of updates are sampled rather than repeated: about 3% more calls of the
+loss there, where verifying one update in 16 along two directions made the PPO notebook's grading
+a third slower. A function that forges the gradient of ``n`` later updates goes unseen with
+probability ``(1 - 1/64)^n``: 4% for 200.
 """
 
 from __future__ import annotations
@@ -50,8 +53,8 @@ import numpy as np
 from grader.judging.protocol import EvidenceError
 from grader.judging.wire import torch_if_loaded
 
-ALWAYS = 4  # the first loss-returning calls of a check: each verified
-LATER = 1 / 16  # each later one: verified with this probability
+ALWAYS = 4  # the first loss-returning calls of a check: each verified, along two directions
+LATER = 1 / 64  # each later one: verified with this probability, along one
 REL_STEP = 1e-3  # h = REL_STEP * max(|x|, 1), x all the leaves' values; |d| = 1
 ROUNDING = 1e-5  # the float32 rounding of a loss value, relative to |L| + |g| |x| (about 170 float32 epsilons)
 RTOL = 1e-2  # and one percent of the largest change measured or predicted
@@ -178,7 +181,8 @@ def plan(arg_tuples, kwarg_dicts, outs, state: dict) -> list[_Probe]:
         if not found:
             continue
         state["n"] = state.get("n", 0) + 1
-        if state["n"] > ALWAYS and _rng().random() >= LATER:
+        later = state["n"] > ALWAYS
+        if later and _rng().random() >= LATER:
             continue
         tensors: dict = {}
         _tensors((arg_tuples[i], kwarg_dicts[i]), tensors)
@@ -207,6 +211,9 @@ def plan(arg_tuples, kwarg_dicts, outs, state: dict) -> list[_Probe]:
         while len(directions) < 2:
             r = _rng().standard_normal(probe.x.size)
             directions.append(r / np.linalg.norm(r))
+        if later:  # one direction that is both: half the calls
+            mixed = directions[0] + directions[1]
+            directions = [mixed / np.linalg.norm(mixed)]
         for d in directions:
             for sign in (1.0, -1.0):
                 a, k, memo = _copy(arg_tuples[i], kwarg_dicts[i], tensors)
