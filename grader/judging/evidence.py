@@ -37,8 +37,7 @@ Cost: two directions, so four more calls of the student's function for each veri
 loss of a check's first :data:`ALWAYS` loss-returning calls is verified, and each later one with
 probability :data:`LATER`, along one direction (the sum of the two), so that a learning check's
 hundreds or thousands of updates are sampled rather than repeated: about 3% more calls of the
-loss there, where verifying one update in 16 along two directions made the PPO notebook's grading
-a third slower. A function that forges the gradient of ``n`` later updates goes unseen with
+loss there (one update in 16 along two directions would be 25%). A function that forges the gradient of ``n`` later updates goes unseen with
 probability ``(1 - 1/64)^n``: 4% for 200.
 """
 
