@@ -11,6 +11,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -18,14 +19,12 @@ import nbformat
 import pytest
 
 from grader.authoring import build
+from grader.cohort import batch as batch_module
 from grader.cohort.batch import discover, grade_batch, plan
 from grader.cli import main
 from grader.cohort.gradebook import Gradebook, read_rows
 from grader.cohort.progress import Progress
 from grader.authoring.registry import load_suite
-
-# The module compares a batch's wall time on 1 and 2 jobs: it runs alone, after the parallel tests.
-pytestmark = pytest.mark.serial
 
 REPO = Path(__file__).resolve().parents[3]
 NB01 = REPO / "notebooks" / "01_mdp.ipynb"
@@ -67,15 +66,52 @@ def _rows(book: Path) -> dict[str, dict]:
     return {r["submission"]: r for r in read_rows(book)[1]}
 
 
+class Overlap:
+    """``grade_exercise`` wrapped: the most calls ever in progress at once. With ``meet=2`` the first two
+    calls wait for each other before grading, so a pool that runs two exercises at once shows 2 however
+    fast or loaded the machine is, and one that runs them one at a time shows 1 (the wait gives up after
+    ``timeout`` seconds, which only a failing pool ever reaches)."""
+
+    def __init__(self, inner, meet: int = 1, timeout: float = 120.0):
+        self.inner, self.meet = inner, meet
+        self.barrier = threading.Barrier(meet, timeout=timeout) if meet > 1 else None
+        self.lock = threading.Lock()
+        self.calls = self.now = self.most = 0
+
+    def __call__(self, *args, **kwargs):
+        with self.lock:
+            index, self.calls = self.calls, self.calls + 1
+            self.now += 1
+            self.most = max(self.most, self.now)
+        try:
+            if self.barrier is not None and index < self.meet:
+                try:
+                    self.barrier.wait()
+                except threading.BrokenBarrierError:
+                    pass
+            return self.inner(*args, **kwargs)
+        finally:
+            with self.lock:
+                self.now -= 1
+
+
+def _check_counting(folder: Path, book: Path, jobs: int) -> Overlap:
+    """``grader check folder --jobs N`` with the batch's exercises counted (:class:`Overlap`)."""
+    overlap = Overlap(batch_module.grade_exercise, meet=jobs)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(batch_module, "grade_exercise", overlap)
+        assert main(["check", str(folder), "--gradebook", str(book), "--jobs", str(jobs), "--brief"]) == 0
+    return overlap
+
+
 @pytest.fixture(scope="module")
 def batch(tmp_path_factory):
-    """The batch, and a clean run of it on 2 jobs (its gradebook and wall time)."""
+    """The batch, and a clean run of it on 2 jobs (its gradebook, and how many exercises ran at once)."""
     root = tmp_path_factory.mktemp("batch")
     paths = _write_batch(root / "subs")
     book = root / "clean.csv"
-    t0 = time.perf_counter()
-    assert main(["check", str(root / "subs"), "--gradebook", str(book), "--jobs", "2", "--brief"]) == 0
-    return {"root": root, "paths": paths, "book": book, "seconds_2_jobs": time.perf_counter() - t0}
+    overlap = _check_counting(root / "subs", book, jobs=2)
+    return {"root": root, "paths": paths, "book": book, "overlap_2_jobs": overlap}
 
 
 # --------------------------------------------------------------------------- finding submissions
@@ -171,17 +207,16 @@ def test_clean_batch_grades(batch):
     assert batch["book"].with_suffix(".reports.jsonl").read_text().count("\n") == len(rows) == 6
 
 
-def test_two_jobs_are_faster_than_one_with_identical_grades(batch, tmp_path):
+def test_two_jobs_grade_two_exercises_at_once_with_identical_grades(batch, tmp_path):
+    # what makes 2 jobs faster on 2 cores: two judges at work at the same time (a count, not a wall time;
+    # benchmarks/grader_batch.py measures the speed-up)
     book = tmp_path / "one.csv"
-    t0 = time.perf_counter()
-    assert main(["check", str(batch["root"] / "subs"), "--gradebook", str(book), "--jobs", "1", "--brief"]) == 0
-    one = time.perf_counter() - t0
+    one = _check_counting(batch["root"] / "subs", book, jobs=1)
     assert _rows(book) == _rows(batch["book"])  # the same grades, row for row
-    ratio = batch["seconds_2_jobs"] / one
-    print(f"batch of {len(batch['paths'])}: 1 job {one:.1f} s, 2 jobs {batch['seconds_2_jobs']:.1f} s, "
-          f"ratio {ratio:.2f}, load {os.getloadavg()}")
-    if (os.cpu_count() or 1) >= 2:
-        assert ratio < 0.9, f"2 jobs took {ratio:.2f} of the time of 1 job"
+    two = batch["overlap_2_jobs"]
+    assert one.calls == two.calls > 2, "both runs grade every exercise of the batch"
+    assert (one.most, two.most) == (1, 2), \
+        f"exercises at once: {one.most} on 1 job (expected 1), {two.most} on 2 jobs (expected 2)"
 
 
 def test_kill_then_resume_equals_a_clean_run(batch, tmp_path):
