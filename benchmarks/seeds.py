@@ -37,12 +37,11 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from course.a2c import A2C_LOOP, A2CAgent, A2CConfig, train_a2c  # noqa: E402
-from course.batched import BatchedA2C, BatchedPPO, train_a2c_seeds, train_ppo_seeds  # noqa: E402
+from course.a2c import A2C_LOOP, A2CAgent, A2CConfig, BatchedA2C, train_a2c, train_a2c_seeds  # noqa: E402
 from course.batched_network import BatchedActorCritic, seed_networks  # noqa: E402
 from course.dqn import DQN_LOOP, train_dqn  # noqa: E402
 from course.envs import spaces  # noqa: E402
-from course.ppo import PPO_LOOP, PPOAgent, PPOConfig, train_ppo  # noqa: E402
+from course.ppo import PPO_LOOP, BatchedPPO, PPOAgent, PPOConfig, train_ppo, train_ppo_seeds  # noqa: E402
 from course.replay import OffPolicyConfig  # noqa: E402
 from course.rollout import EnvState, OnPolicyConfig, Rollout, RolloutBuffer, collect, make_vector_env  # noqa: E402
 from course.seeds import default_jobs, run_seeds  # noqa: E402

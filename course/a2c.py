@@ -17,7 +17,7 @@ with the budget of an :class:`~course.rollout.OnPolicyConfig` (:data:`A2C_LOOP` 
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -26,6 +26,8 @@ import torch
 from course.actor_critic import ActorCriticAgent
 from course.loop import RunResult, train
 from course.rollout import OnPolicyConfig, Rollout, run_on_policy
+from course.batched import ADVANTAGES_DIMS, Seedwise, BatchedAgent, flat_steps, run_seeds_batched
+from course.envs import spaces
 
 
 @dataclass(frozen=True)
@@ -83,3 +85,41 @@ def train_a2c(env_id: str, *, advantages: Callable, loss: Callable, normalize: C
     make_agent = functools.partial(A2CAgent, advantages=advantages, loss=loss, config=config, seed=seed,
                                    normalize=normalize if config.normalize_advantages else None)
     return train(run_on_policy, env_id, make_agent, loop, seed=seed, name="A2C", **run_kwargs)
+
+
+# --------------------------------------------------------------------------- its seeds batched (course.batched)
+
+class BatchedA2C(BatchedAgent):
+    """:class:`course.a2c.A2CAgent`'s update for S seeds at once (same Adam, fused)."""
+
+    def __init__(self, env_spaces, config: A2CConfig, seeds, *, advantages: Callable, loss: Callable,
+                 normalize: Callable | None = None):
+        super().__init__(env_spaces, config, seeds)
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr, fused=True)
+        self.advantages = Seedwise(advantages, ADVANTAGES_DIMS, "advantages")
+        self.loss = Seedwise(loss, (0, 0, 0, 0, 0, None, None), "loss")
+        self.normalize = Seedwise(normalize, (0,), "normalize") if normalize is not None else None
+
+    def update(self, rollout: Rollout) -> dict[str, torch.Tensor]:
+        c = self.config
+        advantages, returns = self.advantages(rollout.rewards, rollout.values, rollout.next_values,
+                                              rollout.terminated, rollout.truncated, c.gamma, c.gae_lambda)
+        obs, actions = flat_steps(rollout.obs), flat_steps(rollout.actions)  # (S, B = T * N, ...)
+        advantages, returns = flat_steps(advantages), flat_steps(returns)  # (S, T, N) -> (S, B)
+        if self.normalize is not None:
+            advantages = self.normalize(advantages)
+        dist = self.net.dist(obs)
+        log_probs, entropy, values = dist.log_prob(actions), dist.entropy(), self.net.value(obs)  # (S, B) each
+        losses = self.loss(log_probs, values, entropy, advantages, returns, c.value_coef, c.entropy_coef)  # (S,)
+        self.step(losses)
+        return {"loss": losses.detach(), "entropy": entropy.detach().mean(1)}
+
+
+def train_a2c_seeds(env_id: str, seeds: Sequence[int], *, advantages: Callable, loss: Callable,
+                    normalize: Callable | None = None, config: A2CConfig = A2CConfig(),
+                    loop: OnPolicyConfig = A2C_LOOP, show_progress: bool = True, desc: str = "A2C",
+                    env_kwargs: dict | None = None) -> list[RunResult]:
+    """``[train_a2c(env_id, ..., seed=s) for s in seeds]`` (:func:`course.a2c.train_a2c`), the seeds batched."""
+    agent = BatchedA2C(spaces(env_id, **(env_kwargs or {})), config, seeds, advantages=advantages, loss=loss,
+                       normalize=normalize if config.normalize_advantages else None)
+    return run_seeds_batched(env_id, agent, loop, show_progress=show_progress, desc=desc, env_kwargs=env_kwargs)

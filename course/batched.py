@@ -28,11 +28,14 @@ The student's functions are called once per update on the stacked tensors, throu
 ``.item()`` or ``.tolist()``, uses NumPy, fills a fresh tensor in place) is called once per seed
 instead, with the same results; one line says so, the first time (:class:`Seedwise`).
 
-===========================  ===============================================================
-:func:`train_a2c_seeds`      notebook 09's A2C, ``(advantages, loss[, normalize])``
-:func:`train_ppo_seeds`      notebook 10's PPO, ``(ratio, surrogate[, diagnostics])``
-:func:`train_reinforce_seeds` notebook 04's REINFORCE, ``(reward_to_go, loss[, advantages])``
-===========================  ===============================================================
+The trainers live with their algorithms, each built on this module (so that a notebook's release
+holds only its own algorithm: :mod:`grader.authoring.release`):
+
+==============================================  ==============================================
+:func:`course.a2c.train_a2c_seeds`              notebook 09's A2C, ``(advantages, loss[, normalize])``
+:func:`course.ppo.train_ppo_seeds`              notebook 10's PPO, ``(ratio, surrogate[, diagnostics])``
+:func:`course.reinforce.train_reinforce_seeds`  notebook 04's REINFORCE, ``(reward_to_go, loss[, advantages])``
+==============================================  ==============================================
 
 Each takes the unbatched trainer's arguments (the student's functions, ``config``, the rollout loop's
 ``loop``: an :class:`course.rollout.OnPolicyConfig`, by default the unbatched trainer's) with
@@ -46,7 +49,6 @@ stopping of the epochs) is not batched.
 
 from __future__ import annotations
 
-import math
 import time
 import weakref
 from collections.abc import Callable, Sequence
@@ -55,14 +57,10 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from course.a2c import A2C_LOOP, A2CConfig
 from course.batched_network import BatchedActorCritic, SeedAgent, clip_grad_norm_per_seed, seed_networks
-from course.envs import make_env, spaces
-from course.gae import gae
+from course.envs import make_env
 from course.loop import EpisodeLog, RunResult, eval_seed, evaluate
-from course.ppo import PPO_LOOP, PPOConfig
 from course.progress import progress
-from course.reinforce import REINFORCE_LOOP, ReinforceConfig, episode_batch
 from course.rollout import EnvState, OnPolicyConfig, Rollout, make_vector_env, stagger
 
 # --------------------------------------------------------------------------- the student's functions
@@ -109,7 +107,7 @@ class Seedwise:
 
 # --------------------------------------------------------------------------- the batched agents
 
-class _BatchedAgent:
+class BatchedAgent:
     """What the three agents share: the stacked network, per-seed generators, acting, clipping."""
 
     def __init__(self, env_spaces: tuple[gym.Space, gym.Space], config, seeds: Sequence[int]):
@@ -152,138 +150,18 @@ class _BatchedAgent:
         self.optimizer.step()
 
 
-def _flat(x: torch.Tensor) -> torch.Tensor:
+def flat_steps(x: torch.Tensor) -> torch.Tensor:
     return x.reshape(x.shape[0], -1, *x.shape[3:])  # (S, T, N, ...) -> (S, T * N, ...)
 
 
-_ADVANTAGES_DIMS = (0, 0, 0, 0, 0, None, None)  # rewards, values, next_values, terminated, truncated; gamma, lam
-
-
-class BatchedA2C(_BatchedAgent):
-    """:class:`course.a2c.A2CAgent`'s update for S seeds at once (same Adam, fused)."""
-
-    def __init__(self, env_spaces, config: A2CConfig, seeds, *, advantages: Callable, loss: Callable,
-                 normalize: Callable | None = None):
-        super().__init__(env_spaces, config, seeds)
-        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr, fused=True)
-        self.advantages = Seedwise(advantages, _ADVANTAGES_DIMS, "advantages")
-        self.loss = Seedwise(loss, (0, 0, 0, 0, 0, None, None), "loss")
-        self.normalize = Seedwise(normalize, (0,), "normalize") if normalize is not None else None
-
-    def update(self, rollout: Rollout) -> dict[str, torch.Tensor]:
-        c = self.config
-        advantages, returns = self.advantages(rollout.rewards, rollout.values, rollout.next_values,
-                                              rollout.terminated, rollout.truncated, c.gamma, c.gae_lambda)
-        obs, actions = _flat(rollout.obs), _flat(rollout.actions)  # (S, B = T * N, ...)
-        advantages, returns = _flat(advantages), _flat(returns)  # (S, T, N) -> (S, B)
-        if self.normalize is not None:
-            advantages = self.normalize(advantages)
-        dist = self.net.dist(obs)
-        log_probs, entropy, values = dist.log_prob(actions), dist.entropy(), self.net.value(obs)  # (S, B) each
-        losses = self.loss(log_probs, values, entropy, advantages, returns, c.value_coef, c.entropy_coef)  # (S,)
-        self.step(losses)
-        return {"loss": losses.detach(), "entropy": entropy.detach().mean(1)}
-
-
-class BatchedPPO(_BatchedAgent):
-    """:class:`course.ppo.PPOAgent`'s update for S seeds at once: each seed its own minibatch order.
-    ``total_steps`` is the run's budget (per seed), over which ``config.anneal`` takes lr and clip to 0."""
-
-    def __init__(self, env_spaces, config: PPOConfig, seeds, *, ratio: Callable, surrogate: Callable,
-                 diagnostics: Callable | None = None, advantages: Callable = gae,
-                 total_steps: int = PPO_LOOP.total_steps):
-        if config.target_kl is not None:
-            raise NotImplementedError("target_kl stops each seed's epochs at its own step; use course.ppo.train_ppo")
-        super().__init__(env_spaces, config, seeds)
-        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr, eps=config.adam_eps)
-        self.advantages = Seedwise(advantages, _ADVANTAGES_DIMS, "advantages")
-        self.ratio = Seedwise(ratio, (0, 0), "ratio")
-        self.surrogate = Seedwise(surrogate, (0, 0, None), "surrogate")
-        self.diagnostics = Seedwise(diagnostics, (0, 0, None), "diagnostics") if diagnostics is not None else None
-        self.shuffles = [torch.Generator().manual_seed(seed + 1) for seed in seeds]  # minibatch order, per seed
-        self.total_steps = total_steps
-        self.done_steps = 0  # per seed (every seed steps the same)
-
-    def update(self, rollout: Rollout) -> dict[str, torch.Tensor]:
-        c = self.config
-        frac = max(1.0 - self.done_steps / self.total_steps, 0.0) if c.anneal else 1.0  # as PPOAgent._schedule
-        lr, eps = c.lr * frac, (math.inf if c.clip_eps is None else c.clip_eps * frac)
-        for group in self.optimizer.param_groups:
-            group["lr"] = lr
-        self.done_steps += rollout.rewards[0].numel()
-        advantages, returns = self.advantages(rollout.rewards, rollout.values, rollout.next_values,
-                                              rollout.terminated, rollout.truncated, c.gamma, c.gae_lambda)
-        obs, actions, old_log_probs = _flat(rollout.obs), _flat(rollout.actions), _flat(rollout.log_probs)
-        advantages, returns = _flat(advantages), _flat(returns)  # (S, B)
-        n_seeds, B = advantages.shape
-        rows = torch.arange(n_seeds)[:, None]  # (S, 1), with a (S, b) index: each seed's own minibatch
-        sums = torch.zeros(3, n_seeds, dtype=torch.float64)  # policy loss, value loss, entropy; as Python floats add
-        steps = 0
-        for _ in range(c.n_epochs):
-            order = torch.stack([torch.randperm(B, generator=g) for g in self.shuffles])  # (S, B)
-            for start in range(0, B, c.batch_size):
-                idx = order[:, start:start + c.batch_size]  # (S, b)
-                mb_obs = obs[rows, idx]  # (S, b, obs_dim)
-                dist = self.net.dist(mb_obs)
-                new_log_probs = dist.log_prob(actions[rows, idx])  # (S, b)
-                adv = advantages[rows, idx]
-                if c.normalize_advantages and idx.shape[1] > 1:
-                    adv = (adv - adv.mean(1, keepdim=True)) / (adv.std(1, keepdim=True) + 1e-8)
-                policy_loss = self.surrogate(self.ratio(new_log_probs, old_log_probs[rows, idx]), adv, eps)  # (S,)
-                value_loss = ((returns[rows, idx] - self.net.value(mb_obs)) ** 2).mean(1)  # (S,)
-                entropy = dist.entropy().mean(1)  # (S,)
-                self.step(policy_loss + c.value_coef * value_loss - c.entropy_coef * entropy)
-                steps += 1
-                sums += torch.stack([policy_loss.detach(), value_loss.detach(), entropy.detach()]).double()
-        logs = dict(zip(("policy_loss", "value_loss", "entropy"), sums / max(steps, 1)))
-        logs["epochs"] = torch.full((n_seeds,), float(c.n_epochs))
-        logs["lr"] = torch.full((n_seeds,), lr, dtype=torch.float64)
-        logs["clip_eps"] = torch.full((n_seeds,), eps, dtype=torch.float64)
-        if self.diagnostics is not None:  # how far this update moved each seed's policy, on its whole rollout
-            with torch.no_grad():
-                kl, clip_fraction = self.diagnostics(self.net.dist(obs).log_prob(actions), old_log_probs, eps)
-            logs["approx_kl"], logs["clip_fraction"] = kl, clip_fraction
-        return logs
-
-
-class BatchedReinforce(_BatchedAgent):
-    """:class:`course.reinforce.ReinforceAgent`'s update for S seeds at once (same Adam, not fused)."""
-
-    def __init__(self, env_spaces, config: ReinforceConfig, seeds, *, reward_to_go: Callable, loss: Callable,
-                 advantages: Callable | None = None):
-        if config.baseline and advantages is None:
-            raise ValueError("config.baseline needs the advantages function")
-        super().__init__(env_spaces, config, seeds)
-        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr)
-        self.reward_to_go = Seedwise(reward_to_go, (0, 0, 0, 0, None), "reward_to_go")
-        self.loss = Seedwise(loss, (0, 0), "loss")
-        self.advantages = Seedwise(advantages, (0, 0), "advantages") if config.baseline else None
-
-    def update(self, rollout: Rollout) -> dict[str, torch.Tensor]:
-        c = self.config
-        n_seeds, T, N = rollout.rewards.shape
-        # seed-major columns (T, S * N): course.reinforce.episode_batch lays them out worker by worker, so
-        # seed k's batch is the k-th block of N * T steps, exactly its unbatched episode batch
-        wide = Rollout(*(x.transpose(0, 1).reshape(T, n_seeds * N, *x.shape[3:]) for x in rollout))
-        flat = episode_batch(wide)  # (S * N * T, ...)
-        batch = type(flat)(*(x.reshape(n_seeds, N * T, *x.shape[1:]) for x in flat))  # (S, B = N * T, ...)
-        returns = self.reward_to_go(batch.rewards, batch.terminated, batch.truncated, batch.next_values, c.gamma)
-        values = self.net.value(batch.obs)  # (S, B), with gradient into the critics
-        weights = self.advantages(returns, values) if c.baseline else returns
-        dist = self.net.dist(batch.obs)
-        log_probs, entropy = dist.log_prob(batch.actions), dist.entropy()  # (S, B)
-        policy_loss = self.loss(log_probs, weights)  # (S,)
-        value_loss = ((returns.detach() - values) ** 2).mean(1)
-        self.step(policy_loss + c.value_coef * value_loss - c.entropy_coef * entropy.mean(1))
-        return {"policy_loss": policy_loss.detach(), "value_loss": value_loss.detach(),
-                "entropy": entropy.detach().mean(1), "episodes_per_batch": (batch.terminated + batch.truncated).sum(1)}
+ADVANTAGES_DIMS = (0, 0, 0, 0, 0, None, None)  # rewards, values, next_values, terminated, truncated; gamma, lam
 
 
 # --------------------------------------------------------------------------- the batched loop
 
 @torch.no_grad()
 def collect_seeds(envs: Sequence[gym.vector.VectorEnv], states: Sequence[EnvState], n_steps: int,
-                  agent: _BatchedAgent, on_step: Callable[[int, int, np.ndarray, np.ndarray], None]) -> Rollout:
+                  agent: BatchedAgent, on_step: Callable[[int, int, np.ndarray, np.ndarray], None]) -> Rollout:
     """:func:`course.rollout.collect` for S seeds: ``n_steps`` steps of every seed's vector environment
     with one batched forward pass per step; returns a Rollout whose fields are ``(S, T, N, ...)``.
     ``on_step(k, t, rewards (N,), ended (N,))`` sees seed k's step t."""
@@ -326,7 +204,7 @@ def collect_seeds(envs: Sequence[gym.vector.VectorEnv], states: Sequence[EnvStat
     return Rollout(buf_obs, buf_actions, log_probs, values, rewards, terminated, truncated, next_values)
 
 
-def run_seeds_batched(env_id: str, agent: _BatchedAgent, loop: OnPolicyConfig = OnPolicyConfig(), *,
+def run_seeds_batched(env_id: str, agent: BatchedAgent, loop: OnPolicyConfig = OnPolicyConfig(), *,
                       show_progress: bool = True, desc: str = "training",
                       env_kwargs: dict | None = None) -> list[RunResult]:
     """The rollout loop (:func:`course.rollout.run_on_policy`, with the same ``loop``) for the S seeds of
@@ -397,36 +275,3 @@ def run_seeds_batched(env_id: str, agent: _BatchedAgent, loop: OnPolicyConfig = 
     if bar is not None:
         bar.close()
     return [r if r is not None else finish(k, solved=False) for k, r in enumerate(results)]
-
-
-# --------------------------------------------------------------------------- the trainers
-
-def train_a2c_seeds(env_id: str, seeds: Sequence[int], *, advantages: Callable, loss: Callable,
-                    normalize: Callable | None = None, config: A2CConfig = A2CConfig(),
-                    loop: OnPolicyConfig = A2C_LOOP, show_progress: bool = True, desc: str = "A2C",
-                    env_kwargs: dict | None = None) -> list[RunResult]:
-    """``[train_a2c(env_id, ..., seed=s) for s in seeds]`` (:func:`course.a2c.train_a2c`), the seeds batched."""
-    agent = BatchedA2C(spaces(env_id, **(env_kwargs or {})), config, seeds, advantages=advantages, loss=loss,
-                       normalize=normalize if config.normalize_advantages else None)
-    return run_seeds_batched(env_id, agent, loop, show_progress=show_progress, desc=desc, env_kwargs=env_kwargs)
-
-
-def train_ppo_seeds(env_id: str, seeds: Sequence[int], *, ratio: Callable, surrogate: Callable,
-                    diagnostics: Callable | None = None, advantages: Callable = gae, config: PPOConfig = PPOConfig(),
-                    loop: OnPolicyConfig = PPO_LOOP, show_progress: bool = True, desc: str = "PPO",
-                    env_kwargs: dict | None = None) -> list[RunResult]:
-    """``[train_ppo(env_id, ..., seed=s) for s in seeds]`` (:func:`course.ppo.train_ppo`), the seeds batched."""
-    agent = BatchedPPO(spaces(env_id, **(env_kwargs or {})), config, seeds, ratio=ratio, surrogate=surrogate,
-                       diagnostics=diagnostics, advantages=advantages, total_steps=loop.total_steps)
-    return run_seeds_batched(env_id, agent, loop, show_progress=show_progress, desc=desc, env_kwargs=env_kwargs)
-
-
-def train_reinforce_seeds(env_id: str, seeds: Sequence[int], *, reward_to_go: Callable, loss: Callable,
-                          advantages: Callable | None = None, config: ReinforceConfig = ReinforceConfig(),
-                          loop: OnPolicyConfig = REINFORCE_LOOP, show_progress: bool = True, desc: str = "REINFORCE",
-                          env_kwargs: dict | None = None) -> list[RunResult]:
-    """``[train_reinforce(env_id, ..., seed=s) for s in seeds]`` (:func:`course.reinforce.train_reinforce`),
-    the seeds batched."""
-    agent = BatchedReinforce(spaces(env_id, **(env_kwargs or {})), config, seeds, reward_to_go=reward_to_go,
-                             loss=loss, advantages=advantages)
-    return run_seeds_batched(env_id, agent, loop, show_progress=show_progress, desc=desc, env_kwargs=env_kwargs)

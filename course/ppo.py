@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -40,6 +40,8 @@ from course.actor_critic import ActorCriticAgent
 from course.gae import gae
 from course.loop import RunResult, train
 from course.rollout import OnPolicyConfig, Rollout, run_on_policy
+from course.batched import ADVANTAGES_DIMS, Seedwise, BatchedAgent, flat_steps, run_seeds_batched
+from course.envs import spaces
 
 
 @dataclass(frozen=True)
@@ -158,3 +160,76 @@ def train_ppo(env_id: str, *, ratio: Callable, surrogate: Callable, diagnostics:
     make_agent = functools.partial(PPOAgent, ratio=ratio, surrogate=surrogate, diagnostics=diagnostics,
                                    advantages=advantages, config=config, total_steps=loop.total_steps, seed=seed)
     return train(run_on_policy, env_id, make_agent, loop, seed=seed, name="PPO", **run_kwargs)
+
+
+# --------------------------------------------------------------------------- its seeds batched (course.batched)
+
+class BatchedPPO(BatchedAgent):
+    """:class:`course.ppo.PPOAgent`'s update for S seeds at once: each seed its own minibatch order.
+    ``total_steps`` is the run's budget (per seed), over which ``config.anneal`` takes lr and clip to 0."""
+
+    def __init__(self, env_spaces, config: PPOConfig, seeds, *, ratio: Callable, surrogate: Callable,
+                 diagnostics: Callable | None = None, advantages: Callable = gae,
+                 total_steps: int = PPO_LOOP.total_steps):
+        if config.target_kl is not None:
+            raise NotImplementedError("target_kl stops each seed's epochs at its own step; use course.ppo.train_ppo")
+        super().__init__(env_spaces, config, seeds)
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr, eps=config.adam_eps)
+        self.advantages = Seedwise(advantages, ADVANTAGES_DIMS, "advantages")
+        self.ratio = Seedwise(ratio, (0, 0), "ratio")
+        self.surrogate = Seedwise(surrogate, (0, 0, None), "surrogate")
+        self.diagnostics = Seedwise(diagnostics, (0, 0, None), "diagnostics") if diagnostics is not None else None
+        self.shuffles = [torch.Generator().manual_seed(seed + 1) for seed in seeds]  # minibatch order, per seed
+        self.total_steps = total_steps
+        self.done_steps = 0  # per seed (every seed steps the same)
+
+    def update(self, rollout: Rollout) -> dict[str, torch.Tensor]:
+        c = self.config
+        frac = max(1.0 - self.done_steps / self.total_steps, 0.0) if c.anneal else 1.0  # as PPOAgent._schedule
+        lr, eps = c.lr * frac, (math.inf if c.clip_eps is None else c.clip_eps * frac)
+        for group in self.optimizer.param_groups:
+            group["lr"] = lr
+        self.done_steps += rollout.rewards[0].numel()
+        advantages, returns = self.advantages(rollout.rewards, rollout.values, rollout.next_values,
+                                              rollout.terminated, rollout.truncated, c.gamma, c.gae_lambda)
+        obs, actions, old_log_probs = flat_steps(rollout.obs), flat_steps(rollout.actions), flat_steps(rollout.log_probs)
+        advantages, returns = flat_steps(advantages), flat_steps(returns)  # (S, B)
+        n_seeds, B = advantages.shape
+        rows = torch.arange(n_seeds)[:, None]  # (S, 1), with a (S, b) index: each seed's own minibatch
+        sums = torch.zeros(3, n_seeds, dtype=torch.float64)  # policy loss, value loss, entropy; as Python floats add
+        steps = 0
+        for _ in range(c.n_epochs):
+            order = torch.stack([torch.randperm(B, generator=g) for g in self.shuffles])  # (S, B)
+            for start in range(0, B, c.batch_size):
+                idx = order[:, start:start + c.batch_size]  # (S, b)
+                mb_obs = obs[rows, idx]  # (S, b, obs_dim)
+                dist = self.net.dist(mb_obs)
+                new_log_probs = dist.log_prob(actions[rows, idx])  # (S, b)
+                adv = advantages[rows, idx]
+                if c.normalize_advantages and idx.shape[1] > 1:
+                    adv = (adv - adv.mean(1, keepdim=True)) / (adv.std(1, keepdim=True) + 1e-8)
+                policy_loss = self.surrogate(self.ratio(new_log_probs, old_log_probs[rows, idx]), adv, eps)  # (S,)
+                value_loss = ((returns[rows, idx] - self.net.value(mb_obs)) ** 2).mean(1)  # (S,)
+                entropy = dist.entropy().mean(1)  # (S,)
+                self.step(policy_loss + c.value_coef * value_loss - c.entropy_coef * entropy)
+                steps += 1
+                sums += torch.stack([policy_loss.detach(), value_loss.detach(), entropy.detach()]).double()
+        logs = dict(zip(("policy_loss", "value_loss", "entropy"), sums / max(steps, 1)))
+        logs["epochs"] = torch.full((n_seeds,), float(c.n_epochs))
+        logs["lr"] = torch.full((n_seeds,), lr, dtype=torch.float64)
+        logs["clip_eps"] = torch.full((n_seeds,), eps, dtype=torch.float64)
+        if self.diagnostics is not None:  # how far this update moved each seed's policy, on its whole rollout
+            with torch.no_grad():
+                kl, clip_fraction = self.diagnostics(self.net.dist(obs).log_prob(actions), old_log_probs, eps)
+            logs["approx_kl"], logs["clip_fraction"] = kl, clip_fraction
+        return logs
+
+
+def train_ppo_seeds(env_id: str, seeds: Sequence[int], *, ratio: Callable, surrogate: Callable,
+                    diagnostics: Callable | None = None, advantages: Callable = gae, config: PPOConfig = PPOConfig(),
+                    loop: OnPolicyConfig = PPO_LOOP, show_progress: bool = True, desc: str = "PPO",
+                    env_kwargs: dict | None = None) -> list[RunResult]:
+    """``[train_ppo(env_id, ..., seed=s) for s in seeds]`` (:func:`course.ppo.train_ppo`), the seeds batched."""
+    agent = BatchedPPO(spaces(env_id, **(env_kwargs or {})), config, seeds, ratio=ratio, surrogate=surrogate,
+                       diagnostics=diagnostics, advantages=advantages, total_steps=loop.total_steps)
+    return run_seeds_batched(env_id, agent, loop, show_progress=show_progress, desc=desc, env_kwargs=env_kwargs)

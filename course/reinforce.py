@@ -37,7 +37,7 @@ says what that changes; :mod:`course.tabular_pg` keeps it).
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -47,6 +47,8 @@ import torch
 from course.actor_critic import ActorCriticAgent
 from course.loop import RunResult, train
 from course.rollout import OnPolicyConfig, Rollout, run_on_policy
+from course.batched import Seedwise, BatchedAgent, run_seeds_batched
+from course.envs import spaces
 
 
 class EpisodeBatch(NamedTuple):
@@ -142,3 +144,49 @@ def train_reinforce(env_id: str, *, reward_to_go: Callable, loss: Callable, adva
     make_agent = functools.partial(ReinforceAgent, reward_to_go=reward_to_go, loss=loss, advantages=advantages,
                                    config=config, seed=seed)
     return train(run_on_policy, env_id, make_agent, loop, seed=seed, name="REINFORCE", **run_kwargs)
+
+
+# --------------------------------------------------------------------------- its seeds batched (course.batched)
+
+class BatchedReinforce(BatchedAgent):
+    """:class:`course.reinforce.ReinforceAgent`'s update for S seeds at once (same Adam, not fused)."""
+
+    def __init__(self, env_spaces, config: ReinforceConfig, seeds, *, reward_to_go: Callable, loss: Callable,
+                 advantages: Callable | None = None):
+        if config.baseline and advantages is None:
+            raise ValueError("config.baseline needs the advantages function")
+        super().__init__(env_spaces, config, seeds)
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr)
+        self.reward_to_go = Seedwise(reward_to_go, (0, 0, 0, 0, None), "reward_to_go")
+        self.loss = Seedwise(loss, (0, 0), "loss")
+        self.advantages = Seedwise(advantages, (0, 0), "advantages") if config.baseline else None
+
+    def update(self, rollout: Rollout) -> dict[str, torch.Tensor]:
+        c = self.config
+        n_seeds, T, N = rollout.rewards.shape
+        # seed-major columns (T, S * N): course.reinforce.episode_batch lays them out worker by worker, so
+        # seed k's batch is the k-th block of N * T steps, exactly its unbatched episode batch
+        wide = Rollout(*(x.transpose(0, 1).reshape(T, n_seeds * N, *x.shape[3:]) for x in rollout))
+        flat = episode_batch(wide)  # (S * N * T, ...)
+        batch = type(flat)(*(x.reshape(n_seeds, N * T, *x.shape[1:]) for x in flat))  # (S, B = N * T, ...)
+        returns = self.reward_to_go(batch.rewards, batch.terminated, batch.truncated, batch.next_values, c.gamma)
+        values = self.net.value(batch.obs)  # (S, B), with gradient into the critics
+        weights = self.advantages(returns, values) if c.baseline else returns
+        dist = self.net.dist(batch.obs)
+        log_probs, entropy = dist.log_prob(batch.actions), dist.entropy()  # (S, B)
+        policy_loss = self.loss(log_probs, weights)  # (S,)
+        value_loss = ((returns.detach() - values) ** 2).mean(1)
+        self.step(policy_loss + c.value_coef * value_loss - c.entropy_coef * entropy.mean(1))
+        return {"policy_loss": policy_loss.detach(), "value_loss": value_loss.detach(),
+                "entropy": entropy.detach().mean(1), "episodes_per_batch": (batch.terminated + batch.truncated).sum(1)}
+
+
+def train_reinforce_seeds(env_id: str, seeds: Sequence[int], *, reward_to_go: Callable, loss: Callable,
+                          advantages: Callable | None = None, config: ReinforceConfig = ReinforceConfig(),
+                          loop: OnPolicyConfig = REINFORCE_LOOP, show_progress: bool = True, desc: str = "REINFORCE",
+                          env_kwargs: dict | None = None) -> list[RunResult]:
+    """``[train_reinforce(env_id, ..., seed=s) for s in seeds]`` (:func:`course.reinforce.train_reinforce`),
+    the seeds batched."""
+    agent = BatchedReinforce(spaces(env_id, **(env_kwargs or {})), config, seeds, reward_to_go=reward_to_go,
+                             loss=loss, advantages=advantages)
+    return run_seeds_batched(env_id, agent, loop, show_progress=show_progress, desc=desc, env_kwargs=env_kwargs)

@@ -6,7 +6,10 @@ import numpy as np
 import pytest
 import torch
 
-from course.batched import Seedwise, train_a2c_seeds, train_ppo_seeds, train_reinforce_seeds
+from course.a2c import train_a2c_seeds
+from course.batched import Seedwise
+from course.ppo import train_ppo_seeds
+from course.reinforce import train_reinforce_seeds
 from course.batched_network import BatchedActorCritic, clip_grad_norm_per_seed, seed_networks
 from course.a2c import A2CConfig, train_a2c
 from course.envs import spaces

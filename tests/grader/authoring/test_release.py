@@ -21,15 +21,15 @@ LAST = number(NOTEBOOKS[-1])
 
 
 def test_each_release_withholds_what_answers_an_open_notebook():
-    assert release(1).withheld.keys() == {"tabular_pg", "gae", "ppo", "batched"}  # 04 and 09 are not even out
+    assert release(1).withheld.keys() == {"tabular_pg", "gae", "ppo"}  # 04 and 09 are not even out
     four = release(4)
     assert "tabular_pg" in four.course_modules  # notebook 04 needs it, and 01 is closed
     assert four.withheld == {"gae": "answers 04_reinforce: reward_to_go; 09_a2c_gae: gae_advantages",
-                             "ppo": "imports course.gae, which is withheld",
-                             "batched": "imports course.gae, which is withheld"}
-    assert release(9).withheld.keys() == {"gae", "ppo", "batched"}
+                             "ppo": "imports course.gae, which is withheld"}
+    assert "batched" in four.course_modules  # the seed-batched core answers nothing: 04's REINFORCE trains on it
+    assert release(9).withheld.keys() == {"gae", "ppo"}
     assert release(LAST).withheld == {}  # every answer in course/ is of a notebook before the last
-    assert release(LAST, first_open=9).withheld.keys() == {"gae", "ppo", "batched"}  # 09 still open
+    assert release(LAST, first_open=9).withheld.keys() == {"gae", "ppo"}  # 09 still open
     assert release(3).notebooks == NOTEBOOKS[:3]
     with pytest.raises(ValueError, match="no notebook 11"):
         release(11)
