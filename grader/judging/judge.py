@@ -34,7 +34,10 @@ def harden() -> None:
     resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
 
 
-def main() -> None:
+def main(bytecode: str | None = None) -> None:
+    """Run the job on stdin. ``bytecode``: a private folder (a warm judge's: its server's home) where the
+    judge may cache compiled modules, the suite's assertion-rewritten checks among them (pytest honours
+    ``sys.pycache_prefix``), once the student process is forked: it keeps writing none."""
     job = protocol.Job.from_json(sys.stdin.read())
     harden()
     records = os.fdopen(os.dup(1), "w", buffering=1, encoding="utf-8")
@@ -56,6 +59,8 @@ def main() -> None:
     # Forked now, while this process holds nothing secret (no suite, no solutions, no records pipe:
     # the child closes every descriptor but its own two); it starts while the judge imports the rest.
     student.spawn(fork=True)
+    if bytecode:  # about a fifth of a small exercise's grading is compiling and rewriting the suite
+        sys.pycache_prefix, sys.dont_write_bytecode = bytecode, False
     try:
         import pytest
 

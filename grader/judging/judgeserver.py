@@ -22,6 +22,7 @@ started or dies, judges start cold, as before.
 from __future__ import annotations
 
 import atexit
+import gc
 import json
 import os
 import select
@@ -241,8 +242,16 @@ def serve(requests: socket.socket, statuses: socket.socket) -> None:
     try:
         import gymnasium  # noqa: F401
         import torch  # noqa: F401
+        # Every torch optimiser's constructor imports torch._dynamo (1.5-1.8 CPU-s here), and every
+        # learning check and every course agent makes one: made once here, not once per judge.
+        import torch._dynamo  # noqa: F401
     except ImportError:  # a NumPy-only installation grades the NumPy notebooks
         pass
+    # Everything imported so far lives as long as the judge: out of the collector's sight, so that a
+    # judge's gc.collect() (pytest makes several per run) walks only what the judge itself allocates,
+    # and the forked judges do not copy the pages that collection would touch.
+    gc.freeze()
+    bytecode = os.path.join(os.getcwd(), "bytecode")  # in the server's private home (mkdtemp: 0700)
     requests.send(b"ready")
     while True:
         ready, _, _ = select.select([requests], [], [], 0.05)
@@ -260,7 +269,7 @@ def serve(requests: socket.socket, statuses: socket.socket) -> None:
         job = json.loads(message)
         pid = os.fork()
         if pid == 0:
-            _be_judge(job, fds[0], fds[1])
+            _be_judge(job, fds[0], fds[1], bytecode)
         for fd in fds:
             os.close(fd)
         requests.send(str(pid).encode())
@@ -285,15 +294,16 @@ def _reap(statuses: socket.socket, block: bool = False) -> bool:
             return True
 
 
-def _be_judge(job: dict, stdin_r: int, stdout_w: int) -> None:
+def _be_judge(job: dict, stdin_r: int, stdout_w: int, bytecode: str) -> None:
     """In the forked child: become what ``Popen([python, -m, grader.judging.judge], start_new_session=True)``
-    would have started, then run the judge."""
+    would have started, then run the judge, which caches the suite's compiled (and assertion-rewritten)
+    modules in ``bytecode``, a folder of the server's private home, shared by the server's judges."""
     try:
         become(["grader.judging.judge"], job["env"], job["cwd"], stdin=stdin_r, stdout=stdout_w,
                stderr=os.open(os.devnull, os.O_WRONLY), default_sigint=True)  # the server's channels closed
         from grader.judging import judge
 
-        judge.main()
+        judge.main(bytecode=bytecode)
     finally:
         os._exit(1)
 

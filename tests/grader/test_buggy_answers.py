@@ -305,60 +305,6 @@ for _module in sorted(Path(__file__).parent.glob("buggy_nb*.py")):
     DETAILS[_cases.NOTEBOOK] = set(getattr(_cases, "DETAILS", ()))
 
 
-BUG_IDS = [f"nb{b[0][:2]}-{b[2]}" for b in BUGS]  # -k nb07 selects a notebook's cases
-
-
-@pytest.fixture(scope="module")
-def graded(request, tmp_path_factory):
-    """The reports of every case this session selected, graded up front two at a time: each case
-    runs in its own worker process, so two cores grade two cases at once. (Session items from
-    elsewhere, nbval's notebook cells among them, have no ``module`` of this file.)"""
-    sources = {(p["notebook"], p["exercise"], p["source"]) for item in request.session.items
-               if getattr(item, "module", None) is request.module and hasattr(item, "callspec")
-               for p in [item.callspec.params]}
-    root = tmp_path_factory.mktemp("submissions")
-
-    def grade_case(i_case):
-        i, (notebook, exercise, source) = i_case
-        path = root / str(i) / f"{notebook}.py"
-        path.parent.mkdir()
-        path.write_text(PRELUDES[notebook] + textwrap.dedent(source))
-        report = grade(path, jobs=1)
-        return (notebook, exercise, source), next(e for e in report.exercises if e.name == exercise)
-
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        return dict(pool.map(grade_case, enumerate(sorted(sources))))
-
-
-@pytest.mark.parametrize("notebook, exercise, bug, source, must_fail", BUGS, ids=BUG_IDS)
-def test_bug_is_caught_by_the_check_that_names_it(graded, notebook, exercise, bug, source, must_fail):
-    ex = graded[notebook, exercise, source]
-    failed = {c.name for c in ex.checks if c.status != "passed"}
-    if must_fail == ALL:  # a non-answer: not a single point, from any check
-        passed = {c.name for c in ex.checks} - failed
-        assert not passed and ex.points == 0, f"{bug}: expected every check to fail, passed: {passed}"
-    else:
-        assert must_fail <= failed, f"{bug}: expected {must_fail} to fail, failed: {failed}"
-    assert ex.points < load_suite("nb" + notebook).points_for(exercise)
-    assert all(c.feedback for c in ex.checks if c.status != "passed")
-
-
-@pytest.mark.parametrize("notebook, exercise, bug, source, must_fail", BUGS, ids=BUG_IDS)
-def test_a_wrong_equation_keeps_at_most_half(graded, notebook, exercise, bug, source, must_fail):
-    """The rule of partial credit; and a bug declared a detail is one: no check of the equation fails."""
-    ex = graded[notebook, exercise, source]
-    suite = load_suite("nb" + notebook)
-    equation = set(suite.equation_checks_for(exercise))
-    wrong = {c.name for c in ex.checks if c.status != "passed"} & equation
-    if bug in DETAILS.get(notebook, ()):
-        assert not wrong, f"{bug}: declared a detail, but checks of the equation fail: {wrong}"
-        return
-    half = suite.points_for(exercise) / 2
-    assert wrong, f"{bug}: a wrong equation that passes every check of the equation ({ex.points:g} points)"
-    assert ex.points <= half + 1e-9, f"{bug}: {ex.points:g} points, more than half ({half:g})"
-    assert not [c.name for c in ex.checks if c.name not in equation and c.points > 0]
-
-
 def test_every_exercise_of_every_suite_has_bug_cases():
     """A new notebook's suite gets its cases from a buggy_nbNN.py beside this file (found by name); an
     exercise with no wrong answer to catch is named here."""
@@ -379,15 +325,94 @@ for _module in sorted(Path(__file__).parent.glob("buggy_nb*.py")):
 SAYING = [(n, e, bug, src, MUST_SAY[bug]) for n, e, bug, src, _ in BUGS if bug in MUST_SAY]
 
 
-@pytest.mark.parametrize("notebook, exercise, bug, source, text", SAYING, ids=[b[2] for b in SAYING])
-def test_feedback_names_the_mistake(graded, notebook, exercise, bug, source, text):
-    ex = graded[notebook, exercise, source]
-    feedback = [c.feedback for c in ex.checks if c.status != "passed" and text in c.feedback]
-    assert feedback, f"{bug}: no check's feedback says {text!r}: {[c.feedback for c in ex.checks]}"
+
+@pytest.fixture(scope="class")
+def graded(request, tmp_path_factory):
+    """The reports of every case of this class (one notebook's) that the session selected, graded up front
+    two at a time: each case runs in its own worker process, so two cores grade two cases at once. One
+    class per notebook, so that pytest-xdist's ``--dist loadscope`` spreads the notebooks over its
+    workers. (Session items from elsewhere, nbval's notebook cells among them, have no ``cls``.)"""
+    sources = {(p["notebook"], p["exercise"], p["source"]) for item in request.session.items
+               if getattr(item, "cls", None) is request.cls and hasattr(item, "callspec")
+               for p in [item.callspec.params]}
+    root = tmp_path_factory.mktemp("submissions")
+
+    def grade_case(i_case):
+        i, (notebook, exercise, source) = i_case
+        path = root / str(i) / f"{notebook}.py"
+        path.parent.mkdir()
+        path.write_text(PRELUDES[notebook] + textwrap.dedent(source))
+        report = grade(path, jobs=1)
+        return (notebook, exercise, source), next(e for e in report.exercises if e.name == exercise)
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        return dict(pool.map(grade_case, enumerate(sorted(sources))))
 
 
-@pytest.mark.parametrize("notebook, exercise, source", CORRECT,
-                         ids=[f"nb{c[0][:2]}-{c[1]}-alternative" for c in CORRECT])
-def test_correct_alternative_gets_full_marks(graded, notebook, exercise, source):
-    ex = graded[notebook, exercise, source]
-    assert ex.points == load_suite("nb" + notebook).points_for(exercise), [c.feedback for c in ex.checks]
+class NotebookCases:
+    """The tests of one notebook's cases (``NOTEBOOK``); parametrized by :func:`pytest_generate_tests`.
+    Not collected itself: ``TestNbNN`` below are its subclasses, one per notebook."""
+    NOTEBOOK: str
+
+    def test_bug_is_caught_by_the_check_that_names_it(self, graded, notebook, exercise, bug, source, must_fail):
+        ex = graded[notebook, exercise, source]
+        failed = {c.name for c in ex.checks if c.status != "passed"}
+        if must_fail == ALL:  # a non-answer: not a single point, from any check
+            passed = {c.name for c in ex.checks} - failed
+            assert not passed and ex.points == 0, f"{bug}: expected every check to fail, passed: {passed}"
+        else:
+            assert must_fail <= failed, f"{bug}: expected {must_fail} to fail, failed: {failed}"
+        assert ex.points < load_suite("nb" + notebook).points_for(exercise)
+        assert all(c.feedback for c in ex.checks if c.status != "passed")
+
+    def test_a_wrong_equation_keeps_at_most_half(self, graded, notebook, exercise, bug, source, must_fail):
+        """The rule of partial credit; and a bug declared a detail is one: no check of the equation fails."""
+        ex = graded[notebook, exercise, source]
+        suite = load_suite("nb" + notebook)
+        equation = set(suite.equation_checks_for(exercise))
+        wrong = {c.name for c in ex.checks if c.status != "passed"} & equation
+        if bug in DETAILS.get(notebook, ()):
+            assert not wrong, f"{bug}: declared a detail, but checks of the equation fail: {wrong}"
+            return
+        half = suite.points_for(exercise) / 2
+        assert wrong, f"{bug}: a wrong equation that passes every check of the equation ({ex.points:g} points)"
+        assert ex.points <= half + 1e-9, f"{bug}: {ex.points:g} points, more than half ({half:g})"
+        assert not [c.name for c in ex.checks if c.name not in equation and c.points > 0]
+
+    def test_feedback_names_the_mistake(self, graded, notebook, exercise, bug, source, text):
+        ex = graded[notebook, exercise, source]
+        feedback = [c.feedback for c in ex.checks if c.status != "passed" and text in c.feedback]
+        assert feedback, f"{bug}: no check's feedback says {text!r}: {[c.feedback for c in ex.checks]}"
+
+    def test_correct_alternative_gets_full_marks(self, graded, notebook, exercise, source):
+        ex = graded[notebook, exercise, source]
+        assert ex.points == load_suite("nb" + notebook).points_for(exercise), [c.feedback for c in ex.checks]
+
+
+# Each test's cases, by notebook: (argument names, cases, the id of a case). The ids start with nbNN, so
+# that -k nb07 selects a notebook's cases.
+PARAMETERS = {
+    "test_bug_is_caught_by_the_check_that_names_it": ("notebook, exercise, bug, source, must_fail", BUGS,
+                                                      lambda b: f"nb{b[0][:2]}-{b[2]}"),
+    "test_a_wrong_equation_keeps_at_most_half": ("notebook, exercise, bug, source, must_fail", BUGS,
+                                                 lambda b: f"nb{b[0][:2]}-{b[2]}"),
+    "test_feedback_names_the_mistake": ("notebook, exercise, bug, source, text", SAYING,
+                                        lambda b: f"nb{b[0][:2]}-{b[2]}"),
+    "test_correct_alternative_gets_full_marks": ("notebook, exercise, source", CORRECT,
+                                                 lambda c: f"nb{c[0][:2]}-{c[1]}-alternative"),
+}
+
+
+def pytest_generate_tests(metafunc):
+    notebook = getattr(metafunc.cls, "NOTEBOOK", None)
+    if notebook is not None:
+        names, cases, case_id = PARAMETERS[metafunc.function.__name__]
+        mine = [c for c in cases if c[0] == notebook]
+        metafunc.parametrize(names, mine, ids=[case_id(c) for c in mine])
+
+
+for _notebook in sorted({b[0] for b in BUGS}):
+    _name = f"TestNb{_notebook[:2]}"
+    # A test with no case for this notebook is left out (None is not collected), not run over an empty set.
+    _empty = {test: None for test, (_, cases, _) in PARAMETERS.items() if not any(c[0] == _notebook for c in cases)}
+    globals()[_name] = type(_name, (NotebookCases,), {"NOTEBOOK": _notebook, "__doc__": f"The cases of {_notebook}.", **_empty})
