@@ -515,10 +515,8 @@ class AnswerEncoder(Encoder):
         if isinstance(v, np.ndarray) and v.dtype in _DTYPE_NAMES:
             return {"t": "nd", **self.array(v)}
         if isinstance(v, torch.Tensor) and v.dtype != torch.bfloat16 and not v.is_complex():
-            node = {"t": "tensor", "rg": v.requires_grad, "gf": v.grad_fn is not None, **self.tensor_data(v)}
-            if v.grad is not None and isinstance(v.grad, torch.Tensor):
-                node["grad"] = self.tensor_data(v.grad)
-            return node
+            # A returned tensor's .grad is not sent: no check reads it, and the judge keeps no byte it does not check.
+            return {"t": "tensor", "rg": v.requires_grad, "gf": v.grad_fn is not None, **self.tensor_data(v)}
         if isinstance(v, torch.nn.Module):
             return {"t": "module"}
         if isinstance(v, (tuple, list)):
@@ -564,10 +562,6 @@ class AnswerDecoder:
             return _array(node, self.payload)
         if t == "tensor":
             out = _tensor(node, self.payload)
-            if "grad" in node:
-                g = _tensor(node["grad"], self.payload)
-                if g.shape == out.shape and out.dtype.is_floating_point and g.dtype == out.dtype:
-                    out.grad = g
             if node.get("rg") is True and out.dtype.is_floating_point:
                 out.requires_grad_(True)
             return out
