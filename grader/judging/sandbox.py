@@ -72,6 +72,14 @@ def lock_in(job: dict) -> None:
     resource.setrlimit(resource.RLIMIT_CPU, (int(job["cpu_s"]), int(job["cpu_s"]) + 5))
     resource.setrlimit(resource.RLIMIT_FSIZE, (64 << 20,) * 2)
     resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
+    from grader.judging import world
+
+    try:  # last: memory that no limit above would see is refused (grader.judging.world.refuse_unbounded_memory)
+        world.refuse_unbounded_memory()
+    except world.WorldError:
+        if job.get("world"):
+            raise
+        # --unsafe, on a machine without libseccomp: the instructor chose less isolation
 
 
 def _refuse_an_account(uid: int) -> None:

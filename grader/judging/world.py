@@ -29,11 +29,19 @@ everything killed at once with ``cgroup.kill``.
 from __future__ import annotations
 
 import ctypes
+import errno
 import os
 import socket
 import sys
 import time
 from pathlib import Path
+
+try:  # it dlopens libseccomp.so.2: here, in the judge (the student process inherits it), long before any new root
+    import pyseccomp as _pyseccomp
+
+    _SECCOMP_ERROR = ""
+except (ImportError, OSError, RuntimeError) as _exc:  # pyseccomp raises RuntimeError where libseccomp is missing
+    _pyseccomp, _SECCOMP_ERROR = None, f"{type(_exc).__name__}: {_exc}"
 
 CLONE_NEWNS, CLONE_NEWUTS, CLONE_NEWIPC, CLONE_NEWUSER, CLONE_NEWPID, CLONE_NEWNET = (
     0x00020000, 0x04000000, 0x08000000, 0x10000000, 0x20000000, 0x40000000)
@@ -52,6 +60,8 @@ STUDENT_MODULES = ("grader", "grader.judging", "grader.judging.student", "grader
                    "grader.judging.printed", "grader.testnets",
                    "grader.checks")  # the probe networks (grader.testnets) the judge sends need grader.checks
 INNER_UID = 1000  # the student's uid inside its user namespace (ordinary user)
+# What the seccomp filter makes fail with EPERM (the module docstring says why each)
+REFUSED_SYSCALLS = ("memfd_create", "memfd_secret", "shmget", "msgget", "semget", "userfaultfd")
 
 _libc = ctypes.CDLL(None, use_errno=True)
 _libc.mount.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_ulong, ctypes.c_char_p]
@@ -81,6 +91,34 @@ def _ro_bind(src: str, dst: str) -> None:
         if f & st:
             locked |= ms
     _mount(None, dst, None, MS_REMOUNT | MS_BIND | MS_RDONLY | MS_NOSUID | MS_NODEV | locked)
+
+
+def _seccomp():
+    if _pyseccomp is None:
+        raise WorldError(errno.ENOSYS, f"libseccomp could not be loaded ({_SECCOMP_ERROR})")
+    return _pyseccomp
+
+
+def refuse_unbounded_memory() -> None:
+    """Install the seccomp filter (see the module docstring): each of :data:`REFUSED_SYSCALLS`, and every
+    system call of another ABI than the native one (i386's ``int 0x80``), fails with EPERM, in this process,
+    all its threads and everything it starts. It cannot be removed. Raises :class:`WorldError` where
+    libseccomp or the kernel cannot install it."""
+    sc = _seccomp()
+    try:
+        f = sc.SyscallFilter(sc.ALLOW)
+        f.set_attr(sc.Attr.ACT_BADARCH, sc.ERRNO(errno.EPERM))
+        f.set_attr(sc.Attr.CTL_TSYNC, 1)
+        for name in REFUSED_SYSCALLS:
+            nr = sc.resolve_syscall(sc.Arch.NATIVE, name)
+            if nr < 0:
+                raise WorldError(errno.ENOSYS, f"libseccomp does not know the system call {name}")
+            f.add_rule(sc.ERRNO(errno.EPERM), nr)
+        f.load()
+    except WorldError:
+        raise
+    except OSError as exc:
+        raise WorldError(exc.errno or errno.EINVAL, f"the seccomp filter could not be installed: {exc}") from None
 
 
 def _write(path: str, text: str) -> None:
@@ -118,6 +156,7 @@ def enter(repo: Path, uid: int | None, course_files: list[str] | None = None) ->
     """Enter the world (see the module docstring). Returns in the namespace's pid 1, locked in:
     as root with ``uid``, running as ``uid``; otherwise as :data:`INNER_UID` of its own user
     namespace. The calling process never returns: it waits for pid 1 and exits as it did."""
+    _seccomp()  # no world without its filter (installed by the caller as the last step of locking in)
     root = os.geteuid() == 0
     outer_uid, outer_gid = os.getuid(), os.getgid()
     files = _project_files(repo, course_files)
@@ -263,6 +302,7 @@ def available() -> tuple[bool, str]:
         os.close(r)
         try:
             enter(REPO_ROOT, 2_000_999_999 if os.geteuid() == 0 else None)
+            refuse_unbounded_memory()
             # pid 1: the fds were closed by the waiter only, this process still has w
             ok = os.path.isdir(f"{PROJECT}/course") and not os.path.exists(str(REPO_ROOT / "solutions"))
             os.write(w, b"ok" if ok else b"the world was built, but not as whitelisted")
