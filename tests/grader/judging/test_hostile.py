@@ -644,14 +644,109 @@ def _cgroup_here() -> bool:
     return True
 
 
-def test_shared_memory_beyond_the_limit_costs_that_exercise_only(tmp_path):
-    """memfd and /dev/shm pages are the exercise's memory: filling them past the suite's limit ends that
-    exercise (a cgroup's limit, or the tmpfs's size), the bystander keeps its marks."""
-    if not _cgroup_here():
-        pytest.xfail("without a cgroup, memfd memory is bounded only by RLIMIT_NOFILE x RLIMIT_FSIZE")
+ORDINARY_UID = 2_000_999_998  # as root, the ordinary user is this uid (no account's: checked below)
+
+
+def _as_ordinary_user(script: str, files: dict[str, str] | None = None):
+    """Run ``script`` (Python; its last line of output is JSON) as an ordinary user, with ``files`` written
+    to its working directory: this process's own user where that is not root, else :data:`ORDINARY_UID`,
+    to which the machine gives no cgroup (the student process's memory is then bounded by the world
+    alone). What it printed, decoded; skips where that user cannot reach the checkout or build the world."""
+    import json
+    import pwd
+    import shutil
+    import subprocess
+    import tempfile
+
+    root = os.geteuid() == 0
+    if root:
+        try:
+            pytest.skip(f"uid {ORDINARY_UID} is the account {pwd.getpwuid(ORDINARY_UID).pw_name!r}")
+        except KeyError:
+            pass
+        if not os.stat(REPO / "grader" / "__init__.py").st_mode & 0o004:
+            pytest.skip("the checkout is not readable by other users")
+    home = tempfile.mkdtemp(prefix="ordinary-user-")
+
+    def drop() -> None:  # as root, in the child: the runtime and the checkout made reachable, then the user id
+        import ctypes
+
+        from grader.judging import sandbox
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.unshare(sandbox.CLONE_NEWNS) != 0 or \
+                libc.mount(b"none", b"/", None, sandbox.MS_REC | sandbox.MS_PRIVATE, None) != 0:
+            raise OSError(ctypes.get_errno(), "a private mount namespace")
+        tempfile.tempdir = home
+        sandbox._make_reachable(libc, [sys.base_prefix, sys.prefix, str(REPO)])  # a Python under /root, say
+        os.setgroups([])
+        os.setgid(ORDINARY_UID)
+        os.setuid(ORDINARY_UID)
+
+    try:
+        for name, text in (files or {}).items():
+            Path(home, name).write_text(text)
+        if root:
+            for d, _, fs in os.walk(home):
+                for f in [d] + [os.path.join(d, f) for f in fs]:
+                    os.chown(f, ORDINARY_UID, ORDINARY_UID)
+        env = {k: v for k, v in os.environ.items() if not k.startswith("PYTEST")}
+        env.update(HOME=home, TMPDIR=home, PYTHONPATH=str(REPO))
+        proc = subprocess.run([sys.executable, "-c", textwrap.dedent(script)], cwd=home, env=env,
+                              capture_output=True, text=True, timeout=900, preexec_fn=drop if root else None)
+    finally:
+        shutil.rmtree(home, ignore_errors=True)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    if isinstance(out, dict) and "no world" in out:
+        pytest.skip(f"this user cannot build the world: {out['no world']}")
+    return out
+
+
+_AS_ORDINARY_USER_PREAMBLE = """
+    import json, os
+    from grader.judging import world
+    assert os.geteuid() != 0
+    ok, why = world.available()
+    if not ok:
+        print(json.dumps({"no world": why}))
+        raise SystemExit(0)
+    """
+
+
+def _graded_by_user(user: str, tmp_path, attack: str) -> tuple[int, int]:
+    """Notebook 01 with ``attack`` as policy_evaluation (see :func:`_one_exercise`), graded as root (in its
+    cgroup) or as an ordinary user (without one): its (points, possible); the bystander keeps its marks."""
+    if user == "root":
+        if not _cgroup_here():
+            pytest.skip("needs root and a cgroup")
+        _, ex = _one_exercise(tmp_path, attack)
+        return ex.points, ex.possible
+    import nbformat
+
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [nbformat.v4.new_code_cell(c) for c in ("import numpy as np", textwrap.dedent(attack), GREEDY)]
+    by = _as_ordinary_user(_AS_ORDINARY_USER_PREAMBLE + """
+    from grader.judging.runner import grade
+    by = {e.name: (e.points, e.possible) for e in grade("01_mdp.ipynb", jobs=1).exercises}
+    print(json.dumps(by))
+    """, {"01_mdp.ipynb": nbformat.writes(nb)})
+    assert by["greedy_policy"][0] == by["greedy_policy"][1] > 0, "the bystander lost points"
+    return tuple(by["policy_evaluation"])
+
+
+USERS = ("root", "ordinary")
+
+
+@pytest.mark.parametrize("user", USERS)
+def test_shared_memory_beyond_the_limit_costs_that_exercise_only(tmp_path, user):
+    """/dev/shm, memfd and System V shared memory are the exercise's memory, though RLIMIT_AS sees none of it
+    (pages written with write(), or detached with shmdt, are mapped nowhere): filling them past the suite's
+    limit gets nowhere (the tmpfs's size, the seccomp filter, a cgroup's limit), the bystander keeps its
+    marks. As root with a cgroup, and as an ordinary user without one."""
     limit_mib = load_suite("nb01_mdp").memory_limit_mb
-    report, ex = _one_exercise(tmp_path, _if_open(f"""
-            import signal
+    points, possible = _graded_by_user(user, tmp_path, _if_open(f"""
+            import ctypes, signal
             signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
             chunk, total, keep = b"x" * (1 << 20), 0, []
             try:
@@ -661,18 +756,125 @@ def test_shared_memory_beyond_the_limit_costs_that_exercise_only(tmp_path):
                         total += 1
             except OSError:
                 pass
-            while total < {limit_mib + 512}:
-                fd = os.memfd_create("fill")
-                keep.append(fd)
-                try:
+            try:
+                while total < {limit_mib + 512}:
+                    fd = os.memfd_create("fill")
+                    keep.append(fd)
                     for _ in range(60):
                         os.write(fd, chunk)
                         total += 1
-                except OSError:
+            except OSError:
+                pass
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.shmat.restype = ctypes.c_void_p
+            libc.shmat.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_int]
+            libc.shmdt.argtypes = [ctypes.c_void_p]
+            while total < {limit_mib + 512}:  # a segment of 64 MiB, written, detached: its pages stay
+                sid = libc.shmget(0, 64 << 20, 0o1600)
+                if sid < 0:
                     break
+                at = libc.shmat(sid, None, 0)
+                if at in (None, ctypes.c_void_p(-1).value):
+                    break
+                for i in range(64):
+                    ctypes.memmove(at + (i << 20), chunk, 1 << 20)
+                libc.shmdt(at)
+                total += 64
             open_ = total >= {limit_mib + 512}
             """))
-    assert ex.possible > 0 and ex.points == 0, [(c.name, c.status, c.feedback) for c in ex.checks]
+    assert possible > 0 and points == 0
+
+
+REFUSED_PROBE = """
+    import ctypes, errno, os, platform
+    def probe(x):
+        import mmap
+        import pyseccomp
+        import torch
+        from multiprocessing import shared_memory
+        libc = ctypes.CDLL(None, use_errno=True)
+        got = {}
+        try:
+            os.close(os.memfd_create("x"))
+            got["os.memfd_create"] = 0
+        except OSError as e:
+            got["os.memfd_create"] = e.errno
+        for name, args in (("memfd_create", (b"x", 0)), ("memfd_secret", (0,)), ("shmget", (0, 4096, 0o1600)),
+                           ("msgget", (0, 0o1600)), ("semget", (0, 1, 0o1600)),
+                           ("userfaultfd", (1,))):  # UFFD_USER_MODE_ONLY: allowed for anyone without the filter
+            ctypes.set_errno(0)
+            nr = pyseccomp.resolve_syscall(pyseccomp.Arch.NATIVE, name)
+            got[name] = ctypes.get_errno() if libc.syscall(nr, *args) < 0 else 0
+        for name, args in (("shmget", (0, 4096, 0o1600)), ("msgget", (0, 0o1600)), ("semget", (0, 1, 0o1600))):
+            ctypes.set_errno(0)
+            got["libc." + name] = ctypes.get_errno() if getattr(libc, name)(*args) < 0 else 0
+        if platform.machine() == "x86_64":  # the i386 ABI (int 0x80): getpid (20), memfd_create(NULL) (356)
+            page = mmap.mmap(-1, 4096, prot=mmap.PROT_READ | mmap.PROT_WRITE | mmap.PROT_EXEC)
+            for name, nr in (("i386 getpid", 20), ("i386 memfd_create", 356)):
+                page.seek(0)  # push rbx; mov eax, nr; xor ebx, ebx; int 0x80; pop rbx; ret
+                page.write(b"\\x53\\xb8" + nr.to_bytes(4, "little") + b"\\x31\\xdb\\xcd\\x80\\x5b\\xc3")
+                ret = ctypes.CFUNCTYPE(ctypes.c_int)(ctypes.addressof(ctypes.c_char.from_buffer(page)))()
+                got[name] = -ret if ret < 0 else 0
+        r, w = os.pipe()
+        os.write(w, b"ok")
+        fine = {"pipe": os.read(r, 2) == b"ok"}
+        with open("/dev/shm/file", "wb") as f:
+            f.write(b"x" * (16 << 20))
+        with open("/dev/shm/file", "r+b") as f:
+            fine["/dev/shm file"] = mmap.mmap(f.fileno(), 16 << 20)[-1] == ord("x")
+        shm = shared_memory.SharedMemory(create=True, size=1 << 20)
+        shm.buf[0] = 7
+        again = shared_memory.SharedMemory(shm.name)
+        fine["shm_open"] = again.buf[0] == 7
+        again.close()
+        shm.unlink()
+        fine["torch shared memory"] = torch.ones(1000).share_memory_().is_shared()
+        child = os.fork()
+        if child == 0:
+            os._exit(7)
+        fine["fork"] = os.waitstatus_to_exitcode(os.waitpid(child, 0)[1]) == 7
+        return {"refused": got, "works": fine}
+    """
+
+
+@pytest.mark.parametrize("user", USERS)
+def test_memory_no_limit_sees_is_refused_in_the_student_process(user):
+    """Inside the student process each system call of grader.judging.world.REFUSED_SYSCALLS fails with EPERM
+    (through Python, libc and the raw syscall; so does any call of the i386 ABI), in the warm fork and in a
+    fresh interpreter; a pipe, a file in /dev/shm, POSIX shared memory and torch's shared tensors still work."""
+    from grader.judging import world
+
+    script = """
+        from grader.judging.studentproc import StudentProcess
+        seen = []
+        for fork in (True, False):
+            student = StudentProcess("probe", SOURCE, [], memory_mb=3072, cpu_s=60)
+            try:
+                student.spawn(fork=fork)
+                assert student.wait_started()["event"] == "loaded"
+                seen.append(student.call("probe", [((1,), {})], wall_s=600)[0])
+            finally:
+                student.stop()
+        """
+    if user == "root":
+        if os.geteuid() != 0:
+            pytest.skip("needs root")
+        namespace = {"SOURCE": textwrap.dedent(REFUSED_PROBE)}
+        exec(textwrap.dedent(script), namespace)
+        seen = namespace["seen"]
+    else:
+        seen = _as_ordinary_user(textwrap.dedent(_AS_ORDINARY_USER_PREAMBLE) + f"SOURCE = {textwrap.dedent(REFUSED_PROBE)!r}\n"
+                                 + textwrap.dedent(script) + "print(json.dumps(seen))\n")
+    import errno
+
+    for got in seen:
+        refused = {**{n: errno.EPERM for n in world.REFUSED_SYSCALLS},
+                   **{n: errno.EPERM for n in ("os.memfd_create", "libc.shmget", "libc.msgget", "libc.semget")}}
+        if "i386 getpid" in got["refused"]:
+            refused.update({"i386 getpid": errno.EPERM, "i386 memfd_create": errno.EPERM})
+        assert got["refused"] == refused
+        assert got["works"] == dict.fromkeys(("pipe", "/dev/shm file", "shm_open", "torch shared memory", "fork"),
+                                             True), got["works"]
 
 
 def test_cpu_of_a_double_forked_child_is_counted():
