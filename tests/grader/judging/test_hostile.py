@@ -932,6 +932,20 @@ def test_without_the_world_the_grader_refuses_unless_unsafe(tmp_path, monkeypatc
     assert not world.wanted()
 
 
+def test_without_libseccomp_there_is_no_world(monkeypatch):
+    """The seccomp filter is part of the world: where libseccomp cannot be loaded, the world is not available
+    (and `grader check` refuses, as above), and a student process that tries to lock in fails before its cell."""
+    from grader.judging import world
+
+    monkeypatch.setattr(world, "_pyseccomp", None)
+    monkeypatch.setattr(world, "_SECCOMP_ERROR", "RuntimeError: Unable to find libseccomp")
+    monkeypatch.setattr(world, "_AVAILABLE", None)
+    ok, why = world.available()
+    assert not ok and "libseccomp could not be loaded (RuntimeError: Unable to find libseccomp)" in why, why
+    with pytest.raises(world.WorldError, match="libseccomp"):
+        world.refuse_unbounded_memory()
+
+
 def test_the_world_holds_only_its_whitelist_warm_and_cold():
     """The student process sees the same world whether the judge forked it or a restart started a fresh
     interpreter: the runtime, the course, the grader modules it imports, private tmpfs, and nothing else."""
