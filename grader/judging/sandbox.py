@@ -9,7 +9,9 @@ Called by the student process (:mod:`grader.judging.student`) with its job, firs
   nothing of the grader's, and every process it forks can be killed afterwards by that user id;
 * always: no new privileges, the parent-death signal (it dies with the judge), and resource
   limits on memory (address space), total CPU time, file size, core dumps and (with its own user
-  id) the number of processes.
+  id) the number of processes; then, last, the seccomp filter that refuses the memory those limits
+  do not see (:func:`grader.judging.world.refuse_unbounded_memory`: required in the world; with
+  ``--unsafe``, installed where libseccomp can be loaded).
 
 A step that must work and does not raises: the student process then reports ``sandbox_error``,
 the grader's failure, before any submitted code has run.

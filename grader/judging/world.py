@@ -19,6 +19,31 @@ no address, the host's own included, is reachable. The process that called :func
 outside the new PID namespace and waits: its child is the namespace's pid 1, which runs the
 submission; when pid 1 ends, the kernel kills every process left in the namespace.
 
+Last, once the world and the resource limits are in place and before a line of the submission runs,
+the student process installs a seccomp filter (:func:`refuse_unbounded_memory`, called by
+:mod:`grader.judging.sandbox`; inherited by every process it starts, and never removed) under which
+these system calls fail with EPERM. Each of the first five makes memory that RLIMIT_AS does not see,
+which without a cgroup (an ordinary user; root where cgroups are not delegable) nothing else bounds:
+
+* ``memfd_create``: an anonymous file whose pages, written with ``write()``, are mapped nowhere
+  (bounded only by RLIMIT_NOFILE x RLIMIT_FSIZE);
+* ``memfd_secret``: the same hole (the pages stay in the file after ``munmap``), and they are never
+  reclaimed;
+* ``shmget``: a System V segment keeps its pages after ``shmdt`` has freed the address space (the
+  new IPC namespace has the kernel's default ``shmall``: no bound but the machine's memory);
+* ``msgget``: System V message queues, kernel memory (``msgmni`` x ``msgmnb``, about 500 MB);
+* ``semget``: System V semaphore sets, kernel memory (400 sets of 32000 took 742 MiB here, and
+  32000 sets are allowed);
+* ``userfaultfd``: not memory, but it lets a process stop the kernel at a page fault of its
+  choosing, the usual way to widen a race in kernel code;
+
+and so does every system call of another ABI than the native one (i386's ``int 0x80``, which has
+numbers of its own for all of these). Nothing the course runs needs them: Python's and torch's
+shared memory are files in ``/dev/shm`` (a tmpfs of :data:`TMPFS_MIB`), multiprocessing's pipes and
+sockets are untouched. The filter comes from libseccomp (Debian's ``libseccomp2``, through the
+``pyseccomp`` binding, loaded when this module is imported); where it cannot be loaded or the kernel
+refuses the filter, there is no world (:func:`available` says why).
+
 :class:`Cgroup` is the judge's side: one cgroup per student process where the machine gives one
 (root; cgroup v2, or v1's memory and pids controllers beside v2's unified hierarchy), under the
 judge's own cgroup: memory of every process (shared memory and memfd included) bounded as a whole,
