@@ -72,6 +72,7 @@ if ! apt-get install -y --no-install-recommends python3.11 python3.11-venv; then
     apt-get update
     apt-get install -y --no-install-recommends python3.11 python3.11-venv
 fi
+apt-get install -y --no-install-recommends libseccomp2  # the student process's filter (grader.judging.world)
 python3.11 -m venv "$ROOT/venv"
 # CPU torch first, from PyTorch's CPU index: nothing below may pull a CUDA build.
 "$ROOT/venv/bin/python" -m pip install --index-url {TORCH_CPU_INDEX} {shlex.quote(torch)}

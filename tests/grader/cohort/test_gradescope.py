@@ -80,7 +80,7 @@ def test_setup_sh_pins_what_pyproject_pins():
     assert pytest_pin in script and "nbval" not in script and "stable-baselines3" not in script
     torch = next(r for r in project["dependencies"] if r.startswith("torch"))
     assert f"--index-url {TORCH_CPU_INDEX} {torch}" in script  # CPU torch, from its own index
-    assert "python3.11 -m venv" in script
+    assert "python3.11 -m venv" in script and "install -y --no-install-recommends libseccomp2" in script
     subprocess.run(["bash", "-n"], input=script, text=True, check=True)  # it parses
 
 
