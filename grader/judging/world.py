@@ -38,7 +38,8 @@ which without a cgroup (an ordinary user; root where cgroups are not delegable) 
   choosing, the usual way to widen a race in kernel code;
 
 and so does every system call of another ABI than the native one (i386's ``int 0x80``, which has
-numbers of its own for all of these). Nothing the course runs needs them: Python's and torch's
+numbers of its own for all of these). As root, the new IPC namespace also gets no System V segment, queue or
+semaphore set at all (:data:`IPC_SYSCTLS`, where ``/proc/sys`` is writable). Nothing the course runs needs them: Python's and torch's
 shared memory are files in ``/dev/shm`` (a tmpfs of :data:`TMPFS_MIB`), multiprocessing's pipes and
 sockets are untouched. The filter comes from libseccomp (Debian's ``libseccomp2``, through the
 ``pyseccomp`` binding, loaded when this module is imported); where it cannot be loaded or the kernel
@@ -87,6 +88,8 @@ STUDENT_MODULES = ("grader", "grader.judging", "grader.judging.student", "grader
 INNER_UID = 1000  # the student's uid inside its user namespace (ordinary user)
 # What the seccomp filter makes fail with EPERM (the module docstring says why each)
 REFUSED_SYSCALLS = ("memfd_create", "memfd_secret", "shmget", "msgget", "semget", "userfaultfd")
+# System V IPC of the student's own IPC namespace, where this process may set it (root): none at all
+IPC_SYSCTLS = {"shmmax": "0", "shmall": "0", "shmmni": "0", "msgmni": "0", "sem": "0 0 0 0"}
 
 _libc = ctypes.CDLL(None, use_errno=True)
 _libc.mount.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_ulong, ctypes.c_char_p]
@@ -151,6 +154,17 @@ def _write(path: str, text: str) -> None:
         f.write(text)
 
 
+def _close_sysv_ipc() -> None:
+    """Right after the new IPC namespace is made: :data:`IPC_SYSCTLS` where they are writable (root with a
+    writable ``/proc/sys``; not in a user namespace, where they are the host root's). A second bound behind the
+    seccomp filter, which refuses the same calls for everyone."""
+    for name, value in IPC_SYSCTLS.items():
+        try:
+            _write(f"/proc/sys/kernel/{name}", value)
+        except OSError:
+            return
+
+
 def _project_files(repo: Path, course_files: list[str] | None = None) -> list[tuple[str, str]]:
     """(source, path under PROJECT) of what the student process may import from the checkout: the
     course modules of the notebook's release (``course_files``; all of course/ if None) and the
@@ -189,6 +203,8 @@ def enter(repo: Path, uid: int | None, course_files: list[str] | None = None) ->
     if not root:
         flags |= CLONE_NEWUSER
     _check(_libc.unshare(flags), "unshare")
+    if root:
+        _close_sysv_ipc()
     if not root:
         # /proc/self of a process that is not dumpable (the judge makes itself so) is root's: the maps
         # can be written only while this process is dumpable

@@ -833,7 +833,8 @@ REFUSED_PROBE = """
         if child == 0:
             os._exit(7)
         fine["fork"] = os.waitstatus_to_exitcode(os.waitpid(child, 0)[1]) == 7
-        return {"refused": got, "works": fine}
+        ipc = {n: open(f"/proc/sys/kernel/{n}").read().split() for n in ("shmmax", "shmall", "shmmni", "msgmni", "sem")}
+        return {"refused": got, "works": fine, "ipc": ipc}
     """
 
 
@@ -841,7 +842,8 @@ REFUSED_PROBE = """
 def test_memory_no_limit_sees_is_refused_in_the_student_process(user):
     """Inside the student process each system call of grader.judging.world.REFUSED_SYSCALLS fails with EPERM
     (through Python, libc and the raw syscall; so does any call of the i386 ABI), in the warm fork and in a
-    fresh interpreter; a pipe, a file in /dev/shm, POSIX shared memory and torch's shared tensors still work."""
+    fresh interpreter; a pipe, a file in /dev/shm, POSIX shared memory and torch's shared tensors still work.
+    As root (where /proc/sys is writable) its IPC namespace allows no System V IPC either."""
     from grader.judging import world
 
     script = """
@@ -875,6 +877,8 @@ def test_memory_no_limit_sees_is_refused_in_the_student_process(user):
         assert got["refused"] == refused
         assert got["works"] == dict.fromkeys(("pipe", "/dev/shm file", "shm_open", "torch shared memory", "fork"),
                                              True), got["works"]
+        if user == "root" and os.access("/proc/sys/kernel/shmmni", os.W_OK):  # and, behind the filter: no System V IPC
+            assert got["ipc"] == {n: v.split() for n, v in world.IPC_SYSCTLS.items()}, got["ipc"]
 
 
 def test_cpu_of_a_double_forked_child_is_counted():
