@@ -27,8 +27,8 @@ which without a cgroup (an ordinary user; root where cgroups are not delegable) 
 
 * ``memfd_create``: an anonymous file whose pages, written with ``write()``, are mapped nowhere
   (bounded only by RLIMIT_NOFILE x RLIMIT_FSIZE);
-* ``memfd_secret``: the same hole (the pages stay in the file after ``munmap``), and they are never
-  reclaimed;
+* ``memfd_secret``: the same hole (the pages stay in the file after ``munmap``), and they can never
+  be swapped out;
 * ``shmget``: a System V segment keeps its pages after ``shmdt`` has freed the address space (the
   new IPC namespace has the kernel's default ``shmall``: no bound but the machine's memory);
 * ``msgget``: System V message queues, kernel memory (``msgmni`` x ``msgmnb``, about 500 MB);
@@ -38,12 +38,13 @@ which without a cgroup (an ordinary user; root where cgroups are not delegable) 
   choosing, the usual way to widen a race in kernel code;
 
 and so does every system call of another ABI than the native one (i386's ``int 0x80``, which has
-numbers of its own for all of these). As root, the new IPC namespace also gets no System V segment, queue or
-semaphore set at all (:data:`IPC_SYSCTLS`, where ``/proc/sys`` is writable). Nothing the course runs needs them: Python's and torch's
-shared memory are files in ``/dev/shm`` (a tmpfs of :data:`TMPFS_MIB`), multiprocessing's pipes and
+numbers of its own for all of these). Nothing the course runs needs them: Python's and torch's shared
+memory are files in ``/dev/shm`` (a tmpfs of :data:`TMPFS_MIB`), and multiprocessing's pipes and
 sockets are untouched. The filter comes from libseccomp (Debian's ``libseccomp2``, through the
 ``pyseccomp`` binding, loaded when this module is imported); where it cannot be loaded or the kernel
-refuses the filter, there is no world (:func:`available` says why).
+refuses the filter, there is no world (:func:`available` says why). As root, the new IPC namespace
+also allows no System V segment, queue or semaphore set at all (:data:`IPC_SYSCTLS`, where
+``/proc/sys`` is writable): a second bound behind the filter.
 
 :class:`Cgroup` is the judge's side: one cgroup per student process where the machine gives one
 (root; cgroup v2, or v1's memory and pids controllers beside v2's unified hierarchy), under the
