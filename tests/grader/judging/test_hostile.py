@@ -668,11 +668,11 @@ def _as_ordinary_user(script: str, files: dict[str, str] | None = None):
             pytest.skip("the checkout is not readable by other users")
     home = tempfile.mkdtemp(prefix="ordinary-user-")
 
+    import ctypes
+
+    from grader.judging import sandbox
+
     def drop() -> None:  # as root, in the child: the runtime and the checkout made reachable, then the user id
-        import ctypes
-
-        from grader.judging import sandbox
-
         libc = ctypes.CDLL(None, use_errno=True)
         if libc.unshare(sandbox.CLONE_NEWNS) != 0 or \
                 libc.mount(b"none", b"/", None, sandbox.MS_REC | sandbox.MS_PRIVATE, None) != 0:
@@ -786,7 +786,7 @@ def test_shared_memory_beyond_the_limit_costs_that_exercise_only(tmp_path, user)
 
 
 REFUSED_PROBE = """
-    import ctypes, errno, os, platform
+    import ctypes, errno, json, os, platform
     def probe(x):
         import mmap
         import pyseccomp
@@ -809,11 +809,22 @@ REFUSED_PROBE = """
             ctypes.set_errno(0)
             got["libc." + name] = ctypes.get_errno() if getattr(libc, name)(*args) < 0 else 0
         if platform.machine() == "x86_64":  # the i386 ABI (int 0x80): getpid (20), memfd_create(NULL) (356)
-            page = mmap.mmap(-1, 4096, prot=mmap.PROT_READ | mmap.PROT_WRITE | mmap.PROT_EXEC)
-            for name, nr in (("i386 getpid", 20), ("i386 memfd_create", 356)):
-                page.seek(0)  # push rbx; mov eax, nr; xor ebx, ebx; int 0x80; pop rbx; ret
-                page.write(b"\\x53\\xb8" + nr.to_bytes(4, "little") + b"\\x31\\xdb\\xcd\\x80\\x5b\\xc3")
-                ret = ctypes.CFUNCTYPE(ctypes.c_int)(ctypes.addressof(ctypes.c_char.from_buffer(page)))()
+            r, w = os.pipe()
+            child = os.fork()  # a kernel without that ABI kills it with SIGSEGV: then there is nothing to refuse
+            if child == 0:
+                page = mmap.mmap(-1, 4096, prot=mmap.PROT_READ | mmap.PROT_WRITE | mmap.PROT_EXEC)
+                rets = []
+                for nr in (20, 356):
+                    page.seek(0)  # push rbx; mov eax, nr; xor ebx, ebx; int 0x80; pop rbx; ret
+                    page.write(b"\\x53\\xb8" + nr.to_bytes(4, "little") + b"\\x31\\xdb\\xcd\\x80\\x5b\\xc3")
+                    rets.append(ctypes.CFUNCTYPE(ctypes.c_int)(ctypes.addressof(ctypes.c_char.from_buffer(page)))())
+                os.write(w, json.dumps(rets).encode())
+                os._exit(0)
+            os.close(w)
+            answer = os.read(r, 100)
+            os.close(r)
+            os.waitpid(child, 0)
+            for name, ret in zip(("i386 getpid", "i386 memfd_create"), json.loads(answer or b"[]")):
                 got[name] = -ret if ret < 0 else 0
         r, w = os.pipe()
         os.write(w, b"ok")
