@@ -786,7 +786,7 @@ def test_shared_memory_beyond_the_limit_costs_that_exercise_only(tmp_path, user)
 
 
 REFUSED_PROBE = """
-    import ctypes, errno, json, os, platform
+    import ctypes, json, os, platform
     def probe(x):
         import mmap
         import pyseccomp
