@@ -19,6 +19,33 @@ no address, the host's own included, is reachable. The process that called :func
 outside the new PID namespace and waits: its child is the namespace's pid 1, which runs the
 submission; when pid 1 ends, the kernel kills every process left in the namespace.
 
+Last, once the world and the resource limits are in place and before a line of the submission runs,
+the student process installs a seccomp filter (:func:`refuse_unbounded_memory`, called by
+:mod:`grader.judging.sandbox`; inherited by every process it starts, and never removed) under which
+these system calls fail with EPERM. Each of the first five makes memory that RLIMIT_AS does not see,
+which without a cgroup (an ordinary user; root where cgroups are not delegable) nothing else bounds:
+
+* ``memfd_create``: an anonymous file whose pages, written with ``write()``, are mapped nowhere
+  (bounded only by RLIMIT_NOFILE x RLIMIT_FSIZE);
+* ``memfd_secret``: the same hole (the pages stay in the file after ``munmap``), and they can never
+  be swapped out;
+* ``shmget``: a System V segment keeps its pages after ``shmdt`` has freed the address space (the
+  new IPC namespace has the kernel's default ``shmall``: no bound but the machine's memory);
+* ``msgget``: System V message queues, kernel memory (``msgmni`` x ``msgmnb``, about 500 MB);
+* ``semget``: System V semaphore sets, kernel memory (400 sets of 32000 took 742 MiB here, and
+  32000 sets are allowed);
+* ``userfaultfd``: not memory, but it lets a process stop the kernel at a page fault of its
+  choosing, the usual way to widen a race in kernel code;
+
+and so does every system call of another ABI than the native one (i386's ``int 0x80``, which has
+numbers of its own for all of these). Nothing the course runs needs them: Python's and torch's shared
+memory are files in ``/dev/shm`` (a tmpfs of :data:`TMPFS_MIB`), and multiprocessing's pipes and
+sockets are untouched. The filter comes from libseccomp (Debian's ``libseccomp2``, through the
+``pyseccomp`` binding, loaded when this module is imported); where it cannot be loaded or the kernel
+refuses the filter, there is no world (:func:`available` says why). As root, the new IPC namespace
+also allows no System V segment, queue or semaphore set at all (:data:`IPC_SYSCTLS`, where
+``/proc/sys`` is writable): a second bound behind the filter.
+
 :class:`Cgroup` is the judge's side: one cgroup per student process where the machine gives one
 (root; cgroup v2, or v1's memory and pids controllers beside v2's unified hierarchy), under the
 judge's own cgroup: memory of every process (shared memory and memfd included) bounded as a whole,
@@ -29,11 +56,19 @@ everything killed at once with ``cgroup.kill``.
 from __future__ import annotations
 
 import ctypes
+import errno
 import os
 import socket
 import sys
 import time
 from pathlib import Path
+
+try:  # it dlopens libseccomp.so.2: here, in the judge (the student process inherits it), long before any new root
+    import pyseccomp as _pyseccomp
+
+    _SECCOMP_ERROR = ""
+except (ImportError, OSError, RuntimeError) as _exc:  # pyseccomp raises RuntimeError where libseccomp is missing
+    _pyseccomp, _SECCOMP_ERROR = None, f"{type(_exc).__name__}: {_exc}"
 
 CLONE_NEWNS, CLONE_NEWUTS, CLONE_NEWIPC, CLONE_NEWUSER, CLONE_NEWPID, CLONE_NEWNET = (
     0x00020000, 0x04000000, 0x08000000, 0x10000000, 0x20000000, 0x40000000)
@@ -52,6 +87,10 @@ STUDENT_MODULES = ("grader", "grader.judging", "grader.judging.student", "grader
                    "grader.judging.printed", "grader.testnets",
                    "grader.checks")  # the probe networks (grader.testnets) the judge sends need grader.checks
 INNER_UID = 1000  # the student's uid inside its user namespace (ordinary user)
+# What the seccomp filter makes fail with EPERM (the module docstring says why each)
+REFUSED_SYSCALLS = ("memfd_create", "memfd_secret", "shmget", "msgget", "semget", "userfaultfd")
+# System V IPC of the student's own IPC namespace, where this process may set it (root): none at all
+IPC_SYSCTLS = {"shmmax": "0", "shmall": "0", "shmmni": "0", "msgmni": "0", "sem": "0 0 0 0"}
 
 _libc = ctypes.CDLL(None, use_errno=True)
 _libc.mount.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_ulong, ctypes.c_char_p]
@@ -83,9 +122,48 @@ def _ro_bind(src: str, dst: str) -> None:
     _mount(None, dst, None, MS_REMOUNT | MS_BIND | MS_RDONLY | MS_NOSUID | MS_NODEV | locked)
 
 
+def _seccomp():
+    if _pyseccomp is None:
+        raise WorldError(errno.ENOSYS, f"libseccomp could not be loaded ({_SECCOMP_ERROR})")
+    return _pyseccomp
+
+
+def refuse_unbounded_memory() -> None:
+    """Install the seccomp filter (see the module docstring): each of :data:`REFUSED_SYSCALLS`, and every
+    system call of another ABI than the native one (i386's ``int 0x80``), fails with EPERM, in this process,
+    all its threads and everything it starts. It cannot be removed. Raises :class:`WorldError` where
+    libseccomp or the kernel cannot install it."""
+    sc = _seccomp()
+    try:
+        f = sc.SyscallFilter(sc.ALLOW)
+        f.set_attr(sc.Attr.ACT_BADARCH, sc.ERRNO(errno.EPERM))
+        f.set_attr(sc.Attr.CTL_TSYNC, 1)
+        for name in REFUSED_SYSCALLS:
+            nr = sc.resolve_syscall(sc.Arch.NATIVE, name)
+            if nr < 0:
+                raise WorldError(errno.ENOSYS, f"libseccomp does not know the system call {name}")
+            f.add_rule(sc.ERRNO(errno.EPERM), nr)
+        f.load()
+    except WorldError:
+        raise
+    except OSError as exc:
+        raise WorldError(exc.errno or errno.EINVAL, f"the seccomp filter could not be installed: {exc}") from None
+
+
 def _write(path: str, text: str) -> None:
     with open(path, "w") as f:
         f.write(text)
+
+
+def _close_sysv_ipc() -> None:
+    """Right after the new IPC namespace is made: :data:`IPC_SYSCTLS` where they are writable (root with a
+    writable ``/proc/sys``; not in a user namespace, where they are the host root's). A second bound behind the
+    seccomp filter, which refuses the same calls for everyone."""
+    for name, value in IPC_SYSCTLS.items():
+        try:
+            _write(f"/proc/sys/kernel/{name}", value)
+        except OSError:
+            return
 
 
 def _project_files(repo: Path, course_files: list[str] | None = None) -> list[tuple[str, str]]:
@@ -118,6 +196,7 @@ def enter(repo: Path, uid: int | None, course_files: list[str] | None = None) ->
     """Enter the world (see the module docstring). Returns in the namespace's pid 1, locked in:
     as root with ``uid``, running as ``uid``; otherwise as :data:`INNER_UID` of its own user
     namespace. The calling process never returns: it waits for pid 1 and exits as it did."""
+    _seccomp()  # no world without its filter (installed by the caller as the last step of locking in)
     root = os.geteuid() == 0
     outer_uid, outer_gid = os.getuid(), os.getgid()
     files = _project_files(repo, course_files)
@@ -125,6 +204,8 @@ def enter(repo: Path, uid: int | None, course_files: list[str] | None = None) ->
     if not root:
         flags |= CLONE_NEWUSER
     _check(_libc.unshare(flags), "unshare")
+    if root:
+        _close_sysv_ipc()
     if not root:
         # /proc/self of a process that is not dumpable (the judge makes itself so) is root's: the maps
         # can be written only while this process is dumpable
@@ -263,6 +344,7 @@ def available() -> tuple[bool, str]:
         os.close(r)
         try:
             enter(REPO_ROOT, 2_000_999_999 if os.geteuid() == 0 else None)
+            refuse_unbounded_memory()
             # pid 1: the fds were closed by the waiter only, this process still has w
             ok = os.path.isdir(f"{PROJECT}/course") and not os.path.exists(str(REPO_ROOT / "solutions"))
             os.write(w, b"ok" if ok else b"the world was built, but not as whitelisted")
