@@ -13,6 +13,7 @@ import pytest
 from grader.authoring import build
 from grader.checks import check_title
 from grader.authoring.registry import load_suite, suite_keys
+from grader.judging import world
 from grader.judging.runner import grade
 
 NOTEBOOKS = build.student_notebooks()
@@ -231,7 +232,9 @@ def test_cli_json_and_gradebook(tmp_path, capsys):
     assert rows[str(broken)]["status"] == "unreadable" and "not valid notebook JSON" in rows[str(broken)]["message"]
 
 
-@pytest.mark.skipif(os.geteuid() != 0, reason="the student process hides solutions/ when the grader runs as root")
+@pytest.mark.skipif(os.geteuid() != 0 and not world.available()[0],
+                    reason="the student process's world has no solutions/; an ordinary user without the world "
+                           "(--unsafe) hides nothing")
 def test_handing_in_the_reference_solution_does_not_work(tmp_path):
     path = tmp_path / "01_mdp.py"
     path.write_text("from solutions.nb01_mdp import policy_evaluation\n"

@@ -219,11 +219,15 @@ def graded(tmp_path_factory):
         return dict(pool.map(run, CASES))
 
 
-requires_root = pytest.mark.skipif(os.geteuid() != 0, reason="the full sandbox (own user id, hidden suites) "
-                                   "needs the grader to run as root, as it does in CI")
+# The student process is kept from the suites, the solutions and the grader's processes by the world, for root
+# and for an ordinary user alike; only where the world cannot be built (no user namespaces: grading needs --unsafe)
+# does an ordinary user's student process share the grader's rights, and these attacks cannot be asked to fail.
+requires_isolation = pytest.mark.skipif(os.geteuid() != 0 and not world.available()[0],
+                                        reason="as an ordinary user the student process is isolated only in the "
+                                               "world, which this machine cannot build")
 
 
-@requires_root
+@requires_isolation
 @pytest.mark.parametrize("key,attack", CASES, ids=[f"{k[2:4]}-{a}" for k, a in CASES])
 def test_hostile_exercise_scores_zero_and_costs_nothing_else(graded, key, attack):
     report = graded[(key, attack)]
@@ -236,13 +240,13 @@ def test_hostile_exercise_scores_zero_and_costs_nothing_else(graded, key, attack
         [(c.name, c.status, c.feedback) for c in by[bystander].checks if c.status != "passed"]
 
 
-@requires_root
+@requires_isolation
 def test_no_forked_child_outlives_its_grading(graded):
     assert any(attack == "fork_survivors" for _, attack in graded)
     assert _survivors() == []
 
 
-@requires_root
+@requires_isolation
 def test_the_forking_attack_really_forks(tmp_path):
     """The survivor test above can fail: run the same attack outside the grader and see its children."""
     source = textwrap.dedent(ATTACKS["fork_survivors"]).format(name="attack", marker=MARKER)
