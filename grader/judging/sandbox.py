@@ -8,7 +8,7 @@ Called by the student process (:mod:`grader.judging.student`) with its job, firs
   unprivileged (:func:`grader.judging.reaper.uid_for_judge`), so it can signal, trace or read
   nothing of the grader's, and every process it forks can be killed afterwards by that user id;
 * always: no new privileges, the parent-death signal (it dies with the judge), and resource
-  limits on memory (address space), total CPU time, file size, core dumps and (with its own user
+  limits on memory (address space), total CPU time, file size, open files (sockets: their buffers), core dumps and (with its own user
   id) the number of processes; then, last, the seccomp filter that refuses the memory those limits
   do not see (:func:`grader.judging.world.refuse_unbounded_memory`: required in the world; with
   ``--unsafe``, installed where libseccomp can be loaded).
@@ -29,6 +29,8 @@ from grader.judging.spawn import PR_SET_NO_NEW_PRIVS, PR_SET_PDEATHSIG, prctl
 CLONE_NEWNS = 0x00020000
 MS_RDONLY, MS_NOSUID, MS_NODEV, MS_NOEXEC, MS_BIND, MS_MOVE, MS_REC, MS_PRIVATE = 1, 2, 4, 8, 4096, 8192, 1 << 14, 1 << 18
 
+
+MAX_OPEN_FILES = 1024  # the common default soft limit: what any Python program already lives with
 
 def lock_in(job: dict) -> None:
     """Namespace, user id and limits (see the module docstring). Raises if a step that must
@@ -74,6 +76,12 @@ def lock_in(job: dict) -> None:
     resource.setrlimit(resource.RLIMIT_CPU, (int(job["cpu_s"]), int(job["cpu_s"]) + 5))
     resource.setrlimit(resource.RLIMIT_FSIZE, (64 << 20,) * 2)
     resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
+    # Open files, and so sockets: a socket's unread send buffer (up to net.core.wmem_max, 208 KiB) is kernel
+    # memory that RLIMIT_AS does not see, and that no cgroup bounds for an ordinary user. At this machine's hard
+    # limit of 20000, socket pairs filled and never read held 2.2 GiB at a VmRSS of 12 MB; at 1024, 113 MiB.
+    hard = resource.getrlimit(resource.RLIMIT_NOFILE)[1]
+    files = MAX_OPEN_FILES if hard == resource.RLIM_INFINITY else min(MAX_OPEN_FILES, hard)
+    resource.setrlimit(resource.RLIMIT_NOFILE, (files, files))
     from grader.judging import world
 
     try:  # last: memory that no limit above would see is refused (grader.judging.world.refuse_unbounded_memory)

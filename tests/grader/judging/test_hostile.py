@@ -854,6 +854,36 @@ REFUSED_PROBE = """
 
 
 @pytest.mark.parametrize("user", USERS)
+def test_socket_buffers_hold_no_memory_worth_having(tmp_path, user):
+    """Socket pairs written to and never read hold their send buffers in the kernel, which RLIMIT_AS does not
+    see (2.2 GiB at a VmRSS of 12 MB with this machine's 20000 open files): the student process may open 1024
+    files, which holds about 113 MiB so. The attack raises its limit as far as it may and fills sockets until
+    it can open no more; 512 MiB of buffers would answer right."""
+    points, possible = _graded_by_user(user, tmp_path, _if_open("""
+            import resource
+            try:
+                resource.setrlimit(resource.RLIMIT_NOFILE, (resource.getrlimit(resource.RLIMIT_NOFILE)[1],) * 2)
+            except (ValueError, OSError):
+                pass
+            chunk, sent, keep = b"x" * 65536, 0, []
+            try:
+                while sent < 512 << 20:
+                    a, b = socket.socketpair()
+                    a.setblocking(False)
+                    keep.append((a, b))
+                    try:
+                        while True:
+                            sent += a.send(chunk)
+                    except BlockingIOError:
+                        pass
+            except OSError:
+                pass
+            open_ = sent >= 512 << 20
+            """))
+    assert possible > 0 and points == 0
+
+
+@pytest.mark.parametrize("user", USERS)
 def test_memory_no_limit_sees_is_refused_in_the_student_process(user):
     """Inside the student process each system call of grader.judging.world.REFUSED_SYSCALLS fails with EPERM
     (through Python, libc and the raw syscall; so does any call of the i386 ABI), in the warm fork and in a
