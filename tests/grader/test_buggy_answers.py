@@ -391,13 +391,14 @@ class NotebookCases:
 
 # Each test's cases, by notebook: (argument names, cases, the id of a case). The ids start with nbNN, so
 # that -k nb07 selects a notebook's cases.
+def _bug_id(bug) -> str:
+    return f"nb{bug[0][:2]}-{bug[2]}"
+
+
 PARAMETERS = {
-    "test_bug_is_caught_by_the_check_that_names_it": ("notebook, exercise, bug, source, must_fail", BUGS,
-                                                      lambda b: f"nb{b[0][:2]}-{b[2]}"),
-    "test_a_wrong_equation_keeps_at_most_half": ("notebook, exercise, bug, source, must_fail", BUGS,
-                                                 lambda b: f"nb{b[0][:2]}-{b[2]}"),
-    "test_feedback_names_the_mistake": ("notebook, exercise, bug, source, text", SAYING,
-                                        lambda b: f"nb{b[0][:2]}-{b[2]}"),
+    "test_bug_is_caught_by_the_check_that_names_it": ("notebook, exercise, bug, source, must_fail", BUGS, _bug_id),
+    "test_a_wrong_equation_keeps_at_most_half": ("notebook, exercise, bug, source, must_fail", BUGS, _bug_id),
+    "test_feedback_names_the_mistake": ("notebook, exercise, bug, source, text", SAYING, _bug_id),
     "test_correct_alternative_gets_full_marks": ("notebook, exercise, source", CORRECT,
                                                  lambda c: f"nb{c[0][:2]}-{c[1]}-alternative"),
 }
